@@ -1,0 +1,490 @@
+openapi: 3.1.0
+info:
+  title: sgnav
+  version: 1.0.0
+  summary: Navigation brain for robot fleets (SG-Nav object-goal navigation as a service)
+  description: |
+    A robot opens a session with a goal category, then posts posed depth (and optional RGB)
+    frames with 2D detections; every frame is answered with the next discrete action, a
+    waypoint and path, and an explanation. The same contract is served over gRPC
+    (`sgnav.v1.Navigator`, see proto/sgnav/v1/navigator.proto) on the same port.
+
+    Conventions: world frame right-handed, z up, metres. Camera frame OpenCV optical
+    (x right, y down, z forward). Poses are camera-to-world, orientation `[qx, qy, qz, qw]`.
+
+    Errors are `application/problem+json` (RFC 9457) with a stable `type`
+    `urn:sgnav:problem:<slug>`: malformed-request (400), session-not-found (404),
+    route-not-found (404), method-not-allowed (405), stale-sequence (409),
+    payload-too-large (413), invalid-input (422), unsupported-option (422),
+    session-busy (429, Retry-After), too-many-sessions (429, Retry-After),
+    session-failed (500), internal (500), draining (503).
+  license:
+    name: Apache-2.0
+paths:
+  /v1/sessions:
+    post:
+      operationId: createSession
+      summary: Open a navigation session for one robot
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: '#/components/schemas/CreateSessionRequest' }
+      responses:
+        '201':
+          description: Session created; `Location` names it.
+          headers:
+            Location:
+              schema: { type: string }
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/Session' }
+        '400': { $ref: '#/components/responses/Problem' }
+        '413': { $ref: '#/components/responses/Problem' }
+        '422': { $ref: '#/components/responses/Problem' }
+        '429': { $ref: '#/components/responses/Busy' }
+        '503': { $ref: '#/components/responses/Problem' }
+    get:
+      operationId: listSessions
+      summary: All live sessions, oldest first
+      responses:
+        '200':
+          description: Sessions
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [sessions]
+                properties:
+                  sessions:
+                    type: array
+                    items: { $ref: '#/components/schemas/Session' }
+  /v1/sessions/{id}:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      operationId: getSession
+      summary: One session's state
+      responses:
+        '200':
+          description: Session
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/Session' }
+        '404': { $ref: '#/components/responses/Problem' }
+    delete:
+      operationId: deleteSession
+      summary: Close a session and free its state
+      responses:
+        '204': { description: Closed }
+        '404': { $ref: '#/components/responses/Problem' }
+  /v1/sessions/{id}/frames:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    post:
+      operationId: submitFrame
+      summary: Submit a posed frame; get the next decision
+      description: |
+        Frames are processed in order. Re-sending the last `seq` returns the same decision
+        without reprocessing; an older `seq` is a 409. When the session's mailbox is full
+        the answer is 429 with `Retry-After`.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: '#/components/schemas/Frame' }
+      responses:
+        '200':
+          description: Decision for this frame
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/Decision' }
+        '400': { $ref: '#/components/responses/Problem' }
+        '404': { $ref: '#/components/responses/Problem' }
+        '409': { $ref: '#/components/responses/Problem' }
+        '413': { $ref: '#/components/responses/Problem' }
+        '422': { $ref: '#/components/responses/Problem' }
+        '429': { $ref: '#/components/responses/Busy' }
+        '500': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
+  /v1/sessions/{id}/graph:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      operationId: getGraph
+      summary: The session's scene graph, versioned
+      responses:
+        '200':
+          description: Scene graph
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/SceneGraph' }
+        '404': { $ref: '#/components/responses/Problem' }
+  /v1/sessions/{id}/map.png:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      operationId: getMap
+      summary: Top-down occupancy map as a PNG
+      description: |
+        One pixel per map cell, north (+y) up. Grey unknown, white free, black obstacle,
+        green frontier, blue trajectory, red agent, orange goal candidates. The headers give
+        the world position of the image's lower-left corner and the cell size.
+      responses:
+        '200':
+          description: PNG image
+          headers:
+            x-sgnav-origin-x-m: { schema: { type: number } }
+            x-sgnav-origin-y-m: { schema: { type: number } }
+            x-sgnav-cell-m: { schema: { type: number } }
+          content:
+            image/png:
+              schema: { type: string, contentMediaType: image/png }
+        '404': { $ref: '#/components/responses/Problem' }
+        '500': { $ref: '#/components/responses/Problem' }
+  /v1/sessions/{id}/events:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      operationId: sessionEvents
+      summary: Server-sent events of decisions and graph versions
+      description: |
+        Event names: `session` (the Session, first), `decision` (a Decision), `graph`
+        (`{version, nodes, edges}`), `lagged` (`{missed}` when the client fell behind),
+        `closed` (`{reason}`; the stream then ends). The stream also ends when the server
+        drains.
+      responses:
+        '200':
+          description: Event stream
+          content:
+            text/event-stream:
+              schema: { type: string }
+        '404': { $ref: '#/components/responses/Problem' }
+  /healthz:
+    get:
+      operationId: healthz
+      summary: Liveness
+      responses:
+        '200':
+          description: Alive
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/Health' }
+  /readyz:
+    get:
+      operationId: readyz
+      summary: Readiness; 503 while draining
+      responses:
+        '200':
+          description: Ready
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/Health' }
+        '503': { $ref: '#/components/responses/Problem' }
+  /metrics:
+    get:
+      operationId: metrics
+      summary: Prometheus metrics (OpenMetrics text)
+      responses:
+        '200':
+          description: Metrics
+          content:
+            application/openmetrics-text:
+              schema: { type: string }
+components:
+  parameters:
+    SessionId:
+      name: id
+      in: path
+      required: true
+      schema: { type: string }
+  responses:
+    Problem:
+      description: RFC 9457 problem details
+      content:
+        application/problem+json:
+          schema: { $ref: '#/components/schemas/Problem' }
+    Busy:
+      description: Mailbox full or session limit reached; retry after the given seconds
+      headers:
+        Retry-After:
+          schema: { type: integer }
+      content:
+        application/problem+json:
+          schema: { $ref: '#/components/schemas/Problem' }
+  schemas:
+    Problem:
+      type: object
+      required: [type, title, status, detail]
+      properties:
+        type: { type: string, examples: ['urn:sgnav:problem:invalid-input'] }
+        title: { type: string }
+        status: { type: integer }
+        detail: { type: string }
+        field: { type: string, description: JSON path of the offending field }
+    Camera:
+      type: object
+      required: [width, height]
+      description: Either `hfov_deg`, or `fx` (with optional `fy`, `cx`, `cy`; defaults fy = fx and the image centre).
+      properties:
+        width: { type: integer, minimum: 1, maximum: 4096 }
+        height: { type: integer, minimum: 1, maximum: 4096 }
+        fx: { type: number }
+        fy: { type: number }
+        cx: { type: number }
+        cy: { type: number }
+        hfov_deg: { type: number }
+    Agent:
+      type: object
+      properties:
+        height_m: { type: number, description: 'Body height; points up to it above the floor are obstacles (default 1.5)' }
+        radius_m: { type: number, description: 'Footprint radius used to inflate obstacles (default 0.18)' }
+        forward_step_m: { type: number, description: 'Length of move_forward (default 0.25)' }
+        turn_deg: { type: number, description: 'Angle of turn_left/turn_right (default 30)' }
+        camera_height_m: { type: number, description: 'Camera height above the floor (default 0.88); the floor is pose z minus this' }
+    Options:
+      type: object
+      properties:
+        policy: { type: string, enum: [fbe, random-frontier, sgnav-no-rp, sgnav], description: 'sgnav and sgnav-no-rp are answered 422 unsupported-option until the scene graph reasoning lands' }
+        reasoner: { type: string, enum: [embedded, llm] }
+        seed: { type: integer, description: Seed for random-frontier }
+        max_steps: { type: integer, description: 'Step budget (default 500); at the budget the decision is stop' }
+        success_distance_m: { type: number, description: 'Stop within this top-down distance of a confirmed goal (default 1.0)' }
+    CreateSessionRequest:
+      type: object
+      required: [goal, camera]
+      properties:
+        goal: { type: string, description: 'Free-text goal category, e.g. "a toilet"' }
+        camera: { $ref: '#/components/schemas/Camera' }
+        agent: { $ref: '#/components/schemas/Agent' }
+        options: { $ref: '#/components/schemas/Options' }
+    ResolvedCamera:
+      type: object
+      required: [width, height, fx, fy, cx, cy]
+      properties:
+        width: { type: integer }
+        height: { type: integer }
+        fx: { type: number }
+        fy: { type: number }
+        cx: { type: number }
+        cy: { type: number }
+    ResolvedAgent:
+      type: object
+      required: [height_m, radius_m, forward_step_m, turn_deg, camera_height_m]
+      properties:
+        height_m: { type: number }
+        radius_m: { type: number }
+        forward_step_m: { type: number }
+        turn_deg: { type: number }
+        camera_height_m: { type: number }
+    ResolvedOptions:
+      type: object
+      required: [policy, reasoner, seed, max_steps, success_distance_m]
+      properties:
+        policy: { type: string }
+        reasoner: { type: string }
+        seed: { type: integer }
+        max_steps: { type: integer }
+        success_distance_m: { type: number }
+    Session:
+      type: object
+      required: [session_id, goal, goal_label, camera, agent, options, state, step, frames, mode, created_at_s]
+      properties:
+        session_id: { type: string }
+        goal: { type: string }
+        goal_label: { type: string, description: Normalised label matched against detections }
+        camera: { $ref: '#/components/schemas/ResolvedCamera' }
+        agent: { $ref: '#/components/schemas/ResolvedAgent' }
+        options: { $ref: '#/components/schemas/ResolvedOptions' }
+        state: { type: string, enum: [active, failed, closed] }
+        step: { type: integer }
+        frames: { type: integer }
+        mode: { $ref: '#/components/schemas/Mode' }
+        last_seq: { type: [integer, 'null'] }
+        created_at_s: { type: number, description: Unix time }
+        last_decision_at_s: { type: [number, 'null'] }
+        error: { type: [string, 'null'] }
+    Pose:
+      type: object
+      required: [position, orientation]
+      properties:
+        position:
+          type: array
+          items: { type: number }
+          minItems: 3
+          maxItems: 3
+          description: '[x, y, z] metres in the world frame'
+        orientation:
+          type: array
+          items: { type: number }
+          minItems: 4
+          maxItems: 4
+          description: 'Camera-to-world unit quaternion [qx, qy, qz, qw] (norm within 1e-3 of 1; renormalised)'
+    Image:
+      type: object
+      required: [encoding, data]
+      properties:
+        encoding:
+          type: string
+          description: 'Depth: png16_mm (16-bit grey PNG, millimetres, 0 = no reading), u16_mm (raw little-endian u16 mm), f32_m (raw little-endian f32 metres). RGB: jpeg, png, rgb8.'
+        data: { type: string, contentEncoding: base64 }
+    Mask:
+      type: object
+      required: [size, counts]
+      description: COCO uncompressed run-length encoding (column-major, first count is zeros), as pycocotools.
+      properties:
+        size:
+          type: array
+          items: { type: integer }
+          minItems: 2
+          maxItems: 2
+          description: '[height, width], equal to the camera'
+        counts:
+          type: array
+          items: { type: integer }
+    Detection:
+      type: object
+      required: [label, score]
+      description: At least one of bbox or mask.
+      properties:
+        label: { type: string }
+        score: { type: number, minimum: 0, maximum: 1 }
+        bbox:
+          type: array
+          items: { type: number }
+          minItems: 4
+          maxItems: 4
+          description: '[x0, y0, x1, y1] pixels'
+        mask: { $ref: '#/components/schemas/Mask' }
+    Frame:
+      type: object
+      required: [seq, timestamp_s, pose, depth]
+      properties:
+        seq: { type: integer, minimum: 0, description: Strictly increasing per session }
+        timestamp_s: { type: number }
+        pose: { $ref: '#/components/schemas/Pose' }
+        depth: { $ref: '#/components/schemas/Image' }
+        rgb: { $ref: '#/components/schemas/Image' }
+        detections:
+          type: array
+          items: { $ref: '#/components/schemas/Detection' }
+    Mode:
+      type: string
+      enum: [look_around, explore, verify, approach, done]
+    Point2:
+      type: array
+      items: { type: number }
+      minItems: 2
+      maxItems: 2
+      description: 'World [x, y] metres'
+    Target:
+      type: object
+      required: [kind, reason]
+      properties:
+        kind: { type: string, enum: [frontier, object, none] }
+        frontier_id: { type: integer }
+        node_id: { type: string }
+        position: { $ref: '#/components/schemas/Point2' }
+        distance_m: { type: number, description: Geodesic distance from the agent }
+        score: { type: number }
+        reason: { type: string }
+    SubgraphExplanation:
+      type: object
+      required: [center, nodes, edges, distance_m, reason]
+      properties:
+        center: { type: string }
+        nodes: { type: array, items: { type: string } }
+        edges: { type: array, items: { type: string } }
+        distance_m: { type: number }
+        reason: { type: string }
+    Explanation:
+      type: object
+      required: [summary, subgraphs]
+      properties:
+        summary: { type: string, examples: ['nearest frontier, 3.2 m'] }
+        subgraphs:
+          type: array
+          items: { $ref: '#/components/schemas/SubgraphExplanation' }
+    GoalCandidate:
+      type: object
+      required: [node_id, label, credibility, threshold, observations, position, distance_m]
+      properties:
+        node_id: { type: string }
+        label: { type: string }
+        credibility: { type: number }
+        threshold: { type: number }
+        observations: { type: integer }
+        position: { $ref: '#/components/schemas/Point2' }
+        distance_m: { type: number, description: Top-down distance from the agent to the object footprint }
+    Timings:
+      type: object
+      required: [decode, map, plan, total]
+      description: Milliseconds per stage
+      properties:
+        decode: { type: number }
+        map: { type: number }
+        plan: { type: number }
+        total: { type: number }
+    Decision:
+      type: object
+      required: [seq, step, action, waypoint, path, mode, target, explanation, timings_ms]
+      properties:
+        seq: { type: integer }
+        step: { type: integer }
+        action: { type: string, enum: [move_forward, turn_left, turn_right, stop] }
+        waypoint:
+          oneOf:
+            - $ref: '#/components/schemas/Point2'
+            - type: 'null'
+        path:
+          type: array
+          items: { $ref: '#/components/schemas/Point2' }
+        mode: { $ref: '#/components/schemas/Mode' }
+        target: { $ref: '#/components/schemas/Target' }
+        explanation: { $ref: '#/components/schemas/Explanation' }
+        goal_candidate: { $ref: '#/components/schemas/GoalCandidate' }
+        timings_ms: { $ref: '#/components/schemas/Timings' }
+    Vec3:
+      type: array
+      items: { type: number }
+      minItems: 3
+      maxItems: 3
+    GraphNode:
+      type: object
+      required: [id, kind, label, confidence, position, bbox]
+      properties:
+        id: { type: string }
+        kind: { type: string, enum: [object, group, room] }
+        label: { type: string }
+        confidence: { type: number }
+        position: { $ref: '#/components/schemas/Vec3' }
+        bbox:
+          type: object
+          required: [min, max]
+          properties:
+            min: { $ref: '#/components/schemas/Vec3' }
+            max: { $ref: '#/components/schemas/Vec3' }
+    GraphEdge:
+      type: object
+      required: [source, target, kind, relation, range, provenance]
+      properties:
+        source: { type: string }
+        target: { type: string }
+        kind: { type: string, enum: [affiliation, spatial, functional] }
+        relation: { type: string }
+        range: { type: string, enum: [short, long] }
+        provenance: { type: string, enum: [llm, vlm, geometry, rule] }
+    SceneGraph:
+      type: object
+      required: [session_id, version, nodes, edges]
+      properties:
+        session_id: { type: string }
+        version: { type: integer }
+        nodes: { type: array, items: { $ref: '#/components/schemas/GraphNode' } }
+        edges: { type: array, items: { $ref: '#/components/schemas/GraphEdge' } }
+    Health:
+      type: object
+      required: [status, sessions]
+      properties:
+        status: { type: string }
+        sessions: { type: integer }

@@ -1,0 +1,190 @@
+//! `sgnav.v1.Navigator` over tonic: the same registry calls as HTTP, plus the
+//! bidirectional `Navigate` stream.
+
+use super::error::ApiError;
+use super::grpc_convert as conv;
+use super::pb;
+use super::pb::navigator_server::Navigator;
+use crate::metrics::RejectLabels;
+use crate::session::Registry;
+use futures::Stream;
+use std::pin::Pin;
+use std::sync::Arc;
+use tokio_stream::StreamExt;
+use tonic::{Request, Response, Status, Streaming};
+
+pub struct NavigatorService {
+    pub registry: Arc<Registry>,
+}
+
+impl NavigatorService {
+    fn retry_after_s(&self) -> u32 {
+        self.registry.config().session.retry_after_s
+    }
+
+    fn reject(&self, e: ApiError) -> Status {
+        self.registry
+            .metrics()
+            .rejected
+            .get_or_create(&RejectLabels {
+                problem: e.slug(),
+                transport: "grpc",
+            })
+            .inc();
+        e.to_status()
+    }
+}
+
+type NavigateStream = Pin<Box<dyn Stream<Item = Result<pb::NavigateResponse, Status>> + Send>>;
+
+fn problem(e: &ApiError) -> pb::Problem {
+    let p = e.problem();
+    pb::Problem {
+        r#type: p.problem_type,
+        title: p.title,
+        status: u32::from(p.status),
+        detail: p.detail,
+        field: p.field,
+    }
+}
+
+#[tonic::async_trait]
+impl Navigator for NavigatorService {
+    async fn create_session(
+        &self,
+        request: Request<pb::CreateSessionRequest>,
+    ) -> Result<Response<pb::Session>, Status> {
+        let req = conv::create_request(request.into_inner());
+        let info = self
+            .registry
+            .create(&req)
+            .map_err(|e| self.reject(ApiError::from_create(e, self.retry_after_s())))?;
+        Ok(Response::new(conv::session(&info)))
+    }
+
+    async fn get_session(
+        &self,
+        request: Request<pb::GetSessionRequest>,
+    ) -> Result<Response<pb::Session>, Status> {
+        let id = request.into_inner().session_id;
+        let handle = self
+            .registry
+            .get(&id)
+            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
+        Ok(Response::new(conv::session(&handle.info())))
+    }
+
+    async fn list_sessions(
+        &self,
+        _request: Request<pb::ListSessionsRequest>,
+    ) -> Result<Response<pb::ListSessionsResponse>, Status> {
+        let sessions = self.registry.list().iter().map(conv::session).collect();
+        Ok(Response::new(pb::ListSessionsResponse { sessions }))
+    }
+
+    async fn delete_session(
+        &self,
+        request: Request<pb::DeleteSessionRequest>,
+    ) -> Result<Response<pb::DeleteSessionResponse>, Status> {
+        let id = request.into_inner().session_id;
+        self.registry
+            .delete(&id)
+            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
+        Ok(Response::new(pb::DeleteSessionResponse { session_id: id }))
+    }
+
+    #[tracing::instrument(skip_all, fields(session_id))]
+    async fn submit_frame(
+        &self,
+        request: Request<pb::SubmitFrameRequest>,
+    ) -> Result<Response<pb::Decision>, Status> {
+        let req = request.into_inner();
+        tracing::Span::current().record("session_id", req.session_id.as_str());
+        let frame = req.frame.ok_or_else(|| {
+            self.reject(ApiError::Malformed {
+                detail: "frame is required".to_string(),
+                field: Some("frame".to_string()),
+            })
+        })?;
+        let raw = conv::raw_frame(frame);
+        let decision = self
+            .registry
+            .submit_frame(&req.session_id, &raw)
+            .await
+            .map_err(|e| self.reject(ApiError::from_frame(e, self.retry_after_s())))?;
+        Ok(Response::new(conv::decision(&decision)))
+    }
+
+    async fn get_graph(
+        &self,
+        request: Request<pb::GetGraphRequest>,
+    ) -> Result<Response<pb::SceneGraph>, Status> {
+        let id = request.into_inner().session_id;
+        let graph = self
+            .registry
+            .graph(&id)
+            .await
+            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
+        Ok(Response::new(conv::graph(&graph)))
+    }
+
+    async fn get_map(
+        &self,
+        request: Request<pb::GetMapRequest>,
+    ) -> Result<Response<pb::MapImage>, Status> {
+        let id = request.into_inner().session_id;
+        let map = self
+            .registry
+            .map_image(&id)
+            .await
+            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
+        Ok(Response::new(conv::map_image(map)))
+    }
+
+    type NavigateStream = NavigateStream;
+
+    /// Frames are handled strictly in arrival order, one at a time per stream, which is
+    /// what a robot driving one session wants; a rejected frame is answered in-band.
+    async fn navigate(
+        &self,
+        request: Request<Streaming<pb::NavigateRequest>>,
+    ) -> Result<Response<Self::NavigateStream>, Status> {
+        let mut inbound = request.into_inner();
+        let registry = self.registry.clone();
+        let shutdown = registry.streams_token();
+        let retry_after_s = self.retry_after_s();
+        let out = async_stream::stream! {
+            loop {
+                let next = tokio::select! {
+                    _ = shutdown.cancelled() => break,
+                    next = inbound.next() => next,
+                };
+                let req = match next {
+                    None => break,
+                    Some(Err(status)) => {
+                        tracing::debug!(%status, "navigate stream ended by client error");
+                        break;
+                    }
+                    Some(Ok(req)) => req,
+                };
+                let Some(frame) = req.frame else {
+                    let e = ApiError::Malformed { detail: "frame is required".to_string(), field: Some("frame".to_string()) };
+                    yield Ok(pb::NavigateResponse { seq: 0, result: Some(pb::navigate_response::Result::Problem(problem(&e))) });
+                    continue;
+                };
+                let seq = frame.seq;
+                let raw = conv::raw_frame(frame);
+                let result = match registry.submit_frame(&req.session_id, &raw).await {
+                    Ok(d) => pb::navigate_response::Result::Decision(conv::decision(&d)),
+                    Err(e) => {
+                        let e = ApiError::from_frame(e, retry_after_s);
+                        registry.metrics().rejected.get_or_create(&RejectLabels { problem: e.slug(), transport: "grpc" }).inc();
+                        pb::navigate_response::Result::Problem(problem(&e))
+                    }
+                };
+                yield Ok(pb::NavigateResponse { seq, result: Some(result) });
+            }
+        };
+        Ok(Response::new(Box::pin(out)))
+    }
+}

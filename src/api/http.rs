@@ -1,0 +1,195 @@
+//! HTTP routes. Handlers are stateless: they parse, route to the session registry, and
+//! map the answer; all session state lives in the actors.
+
+use super::dto::{FrameJson, Health, SessionList, raw_frame};
+use super::error::ApiError;
+use super::json::ApiJson;
+use super::sse;
+use crate::session::{CreateSessionRequest, Registry};
+use axum::Router;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use std::sync::Arc;
+
+#[derive(Clone)]
+pub struct AppState {
+    pub registry: Arc<Registry>,
+}
+
+impl AppState {
+    fn retry_after_s(&self) -> u32 {
+        self.registry.config().session.retry_after_s
+    }
+}
+
+/// Declares each route once: the router is built from this list and the OpenAPI drift
+/// test compares the same list with `openapi.yaml`.
+macro_rules! http_routes {
+    ($( $method:ident $path:literal => $handler:path ),* $(,)?) => {
+        /// Every HTTP route as `(METHOD, path)`, in OpenAPI path syntax.
+        pub const ROUTES: &[(&str, &str)] = &[ $( (stringify!($method), $path) ),* ];
+
+        fn build_routes() -> Router<AppState> {
+            Router::new()
+                $( .route($path, axum::routing::on(axum::routing::MethodFilter::$method, $handler)) )*
+        }
+    };
+}
+
+http_routes! {
+    POST "/v1/sessions" => create_session,
+    GET "/v1/sessions" => list_sessions,
+    GET "/v1/sessions/{id}" => get_session,
+    DELETE "/v1/sessions/{id}" => delete_session,
+    POST "/v1/sessions/{id}/frames" => submit_frame,
+    GET "/v1/sessions/{id}/graph" => get_graph,
+    GET "/v1/sessions/{id}/map.png" => get_map,
+    GET "/v1/sessions/{id}/events" => sse::session_events,
+    GET "/healthz" => healthz,
+    GET "/readyz" => readyz,
+    GET "/metrics" => metrics,
+}
+
+pub fn router(state: AppState) -> Router {
+    build_routes()
+        .fallback(route_not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .with_state(state)
+}
+
+async fn route_not_found(uri: axum::http::Uri) -> ApiError {
+    ApiError::RouteNotFound(uri.path().to_string())
+}
+
+async fn method_not_allowed() -> ApiError {
+    ApiError::MethodNotAllowed
+}
+
+#[tracing::instrument(skip_all, fields(goal = %req.goal))]
+async fn create_session(
+    State(st): State<AppState>,
+    ApiJson(req): ApiJson<CreateSessionRequest>,
+) -> Result<Response, ApiError> {
+    let info = st
+        .registry
+        .create(&req)
+        .map_err(|e| ApiError::from_create(e, st.retry_after_s()))?;
+    let mut headers = HeaderMap::new();
+    if let Ok(v) = HeaderValue::from_str(&format!("/v1/sessions/{}", info.session_id)) {
+        headers.insert(header::LOCATION, v);
+    }
+    Ok((StatusCode::CREATED, headers, axum::Json(info)).into_response())
+}
+
+async fn list_sessions(State(st): State<AppState>) -> axum::Json<SessionList> {
+    axum::Json(SessionList {
+        sessions: st.registry.list(),
+    })
+}
+
+#[tracing::instrument(skip_all, fields(session_id = %id))]
+async fn get_session(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let handle = st
+        .registry
+        .get(&id)
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    Ok(axum::Json(handle.info()).into_response())
+}
+
+#[tracing::instrument(skip_all, fields(session_id = %id))]
+async fn delete_session(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    st.registry
+        .delete(&id)
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+#[tracing::instrument(skip_all, fields(session_id = %id, seq = frame.seq))]
+async fn submit_frame(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    ApiJson(frame): ApiJson<FrameJson>,
+) -> Result<Response, ApiError> {
+    let raw = raw_frame(frame).map_err(|(field, detail)| ApiError::Invalid {
+        detail: format!("{field}: {detail}"),
+        field: Some(field.to_string()),
+    })?;
+    let decision = st
+        .registry
+        .submit_frame(&id, &raw)
+        .await
+        .map_err(|e| ApiError::from_frame(e, st.retry_after_s()))?;
+    Ok(axum::Json(decision.as_ref()).into_response())
+}
+
+#[tracing::instrument(skip_all, fields(session_id = %id))]
+async fn get_graph(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let graph = st
+        .registry
+        .graph(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    Ok(axum::Json(graph).into_response())
+}
+
+#[tracing::instrument(skip_all, fields(session_id = %id))]
+async fn get_map(State(st): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let map = st
+        .registry
+        .map_image(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    let mut headers = HeaderMap::new();
+    headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
+    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    for (name, value) in [
+        ("x-sgnav-origin-x-m", map.origin_x_m),
+        ("x-sgnav-origin-y-m", map.origin_y_m),
+        ("x-sgnav-cell-m", map.cell_m),
+    ] {
+        if let Ok(v) = HeaderValue::from_str(&value.to_string()) {
+            headers.insert(name, v);
+        }
+    }
+    Ok((headers, map.png).into_response())
+}
+
+async fn healthz(State(st): State<AppState>) -> axum::Json<Health> {
+    axum::Json(Health {
+        status: "ok",
+        sessions: st.registry.len(),
+    })
+}
+
+async fn readyz(State(st): State<AppState>) -> Response {
+    if st.registry.is_draining() {
+        ApiError::Draining.into_response()
+    } else {
+        axum::Json(Health {
+            status: "ready",
+            sessions: st.registry.len(),
+        })
+        .into_response()
+    }
+}
+
+async fn metrics(State(st): State<AppState>) -> Response {
+    (
+        [(
+            header::CONTENT_TYPE,
+            "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        )],
+        st.registry.metrics().encode(),
+    )
+        .into_response()
+}

@@ -1,0 +1,158 @@
+//! JSON request bodies with every failure mapped to a problem response: serde errors are
+//! 400 with the offending path, an oversize body is 413.
+//!
+//! Python's `json.dumps` writes `NaN` and `Infinity` bare, which is not JSON. Rather than
+//! answering a robot's NaN pose with a parse error, such tokens are read as `null`, which
+//! the numeric fields of the contract then reject as "not a finite number" (422).
+
+use super::error::ApiError;
+use axum::body::Bytes;
+use axum::extract::{FromRequest, Request};
+use serde::de::DeserializeOwned;
+
+pub struct ApiJson<T>(pub T);
+
+impl<S, T> FromRequest<S> for ApiJson<T>
+where
+    S: Send + Sync,
+    T: DeserializeOwned,
+{
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
+            if rejection.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::PayloadTooLarge {
+                    limit_bytes: body_limit_hint(),
+                }
+            } else {
+                ApiError::Malformed {
+                    detail: format!("could not read the request body: {rejection}"),
+                    field: None,
+                }
+            }
+        })?;
+        parse(&bytes).map(ApiJson)
+    }
+}
+
+static BODY_LIMIT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Records the configured body limit so 413 answers can state it.
+pub fn set_body_limit_hint(limit_bytes: usize) {
+    BODY_LIMIT.store(limit_bytes, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn body_limit_hint() -> usize {
+    BODY_LIMIT.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+pub fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    match from_slice(bytes) {
+        Ok(v) => Ok(v),
+        Err(first) => match non_finite_as_null(bytes) {
+            Some(rewritten) => from_slice(&rewritten),
+            None => Err(first),
+        },
+    }
+}
+
+fn from_slice<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let de = &mut serde_json::Deserializer::from_slice(bytes);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let field = if path.is_empty() || path == "." {
+            None
+        } else {
+            Some(path)
+        };
+        ApiError::Malformed {
+            detail: match &field {
+                Some(f) => format!("{f}: {inner}"),
+                None => format!("request body is not valid JSON for this route: {inner}"),
+            },
+            field,
+        }
+    })
+}
+
+/// Replaces bare `NaN`, `Infinity` and `-Infinity` outside strings with `null`; `None` if
+/// there were none, so ordinary syntax errors keep their original message.
+fn non_finite_as_null(bytes: &[u8]) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut in_string = false;
+    let mut escaped = false;
+    let mut replaced = false;
+    let mut i = 0;
+    while i < bytes.len() {
+        let b = bytes[i];
+        if in_string {
+            out.push(b);
+            if escaped {
+                escaped = false;
+            } else if b == b'\\' {
+                escaped = true;
+            } else if b == b'"' {
+                in_string = false;
+            }
+            i += 1;
+            continue;
+        }
+        let rest = &bytes[i..];
+        let token_len = if rest.starts_with(b"NaN") {
+            3
+        } else if rest.starts_with(b"Infinity") {
+            8
+        } else if rest.starts_with(b"-Infinity") {
+            9
+        } else {
+            0
+        };
+        if token_len > 0 {
+            out.extend_from_slice(b"null");
+            replaced = true;
+            i += token_len;
+            continue;
+        }
+        if b == b'"' {
+            in_string = true;
+        }
+        out.push(b);
+        i += 1;
+    }
+    replaced.then_some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(serde::Deserialize, Debug)]
+    struct P {
+        x: Vec<Option<f64>>,
+        s: String,
+    }
+
+    #[test]
+    fn nan_tokens_become_null_outside_strings() {
+        let p: P = parse(br#"{"x":[NaN, 1.0, -Infinity], "s":"NaN"}"#).unwrap();
+        assert_eq!(p.x[0], None);
+        assert_eq!(p.x[1], Some(1.0));
+        assert_eq!(p.x[2], None);
+        assert_eq!(p.s, "NaN");
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let e = parse::<P>(br#"{"x":[1.0], "s": 3}"#).unwrap_err();
+        match e {
+            ApiError::Malformed { field, .. } => assert_eq!(field.as_deref(), Some("s")),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            parse::<P>(b"{not json"),
+            Err(ApiError::Malformed { field: None, .. })
+        ));
+    }
+}

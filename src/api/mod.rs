@@ -1,0 +1,176 @@
+//! HTTP (axum) and gRPC (tonic) on one port. Handlers are stateless; they route to the
+//! session registry.
+
+pub mod dto;
+pub mod error;
+mod grpc;
+mod grpc_convert;
+pub mod http;
+pub mod json;
+mod sse;
+
+/// Generated gRPC contract `sgnav.v1`.
+#[allow(clippy::all, missing_docs)]
+pub mod pb {
+    tonic::include_proto!("sgnav.v1");
+    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("sgnav_descriptor");
+}
+
+use crate::config::Config;
+use crate::metrics::{Metrics, RejectLabels};
+use crate::session::Registry;
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::middleware::Next;
+use axum::response::Response;
+use error::RejectedSlug;
+use pb::navigator_server::NavigatorServer;
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::net::TcpListener;
+use tokio_util::sync::CancellationToken;
+
+/// Counts every problem response by type, whichever handler produced it.
+async fn count_rejections(
+    State(metrics): State<Arc<Metrics>>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let resp = next.run(req).await;
+    if let Some(RejectedSlug(slug)) = resp.extensions().get::<RejectedSlug>() {
+        metrics
+            .rejected
+            .get_or_create(&RejectLabels {
+                problem: slug,
+                transport: "http",
+            })
+            .inc();
+    }
+    resp
+}
+
+/// What `build_app` hands back besides the router: the gRPC health reporter, so the
+/// caller can flip it to NOT_SERVING while draining.
+pub struct App {
+    pub router: Router,
+    pub health: tonic_health::server::HealthReporter,
+}
+
+pub async fn build_app(registry: Arc<Registry>) -> anyhow::Result<App> {
+    let limit = registry.config().server.max_body_bytes;
+    json::set_body_limit_hint(limit);
+    let metrics = registry.metrics().clone();
+    let http = http::router(http::AppState {
+        registry: registry.clone(),
+    })
+    .layer(axum::middleware::from_fn_with_state(
+        metrics,
+        count_rejections,
+    ))
+    .layer(DefaultBodyLimit::max(limit));
+
+    let navigator = NavigatorServer::new(grpc::NavigatorService {
+        registry: registry.clone(),
+    })
+    .max_decoding_message_size(limit)
+    .max_encoding_message_size(limit);
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<NavigatorServer<grpc::NavigatorService>>()
+        .await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+    let router = Router::new()
+        .route_service("/sgnav.v1.Navigator/{*method}", navigator)
+        .route_service("/grpc.health.v1.Health/{*method}", health_service)
+        .route_service("/grpc.reflection.v1.ServerReflection/{*method}", reflection)
+        .route_service(
+            "/grpc.reflection.v1alpha.ServerReflection/{*method}",
+            reflection_alpha,
+        )
+        .merge(http);
+    Ok(App { router, health })
+}
+
+/// Binds `server.listen` (port 0 picks a free port).
+pub async fn bind(cfg: &Config) -> anyhow::Result<(TcpListener, SocketAddr)> {
+    let listener = TcpListener::bind(&cfg.server.listen).await?;
+    let addr = listener.local_addr()?;
+    Ok((listener, addr))
+}
+
+/// Serves until `shutdown` resolves, then drains: new frames get 503, streams end,
+/// in-flight requests finish (up to `server.shutdown_grace_s`), and actors stop.
+pub async fn serve(
+    cfg: Arc<Config>,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let metrics = Arc::new(Metrics::new());
+    let registry = Registry::new(cfg.clone(), metrics);
+    let App { router, health } = build_app(registry.clone()).await?;
+    let signalled = CancellationToken::new();
+    let drain = {
+        let registry = registry.clone();
+        let signalled = signalled.clone();
+        let health = health.clone();
+        async move {
+            shutdown.await;
+            tracing::info!("shutdown requested; draining");
+            registry.begin_drain();
+            health
+                .set_not_serving::<NavigatorServer<grpc::NavigatorService>>()
+                .await;
+            signalled.cancel();
+        }
+    };
+    let grace = Duration::from_secs_f64(cfg.server.shutdown_grace_s);
+    let server = axum::serve(listener, router).with_graceful_shutdown(drain);
+    let server = server.into_future();
+    tokio::pin!(server);
+    tokio::select! {
+        res = &mut server => res?,
+        _ = async { signalled.cancelled().await; tokio::time::sleep(grace).await } => {
+            tracing::warn!(grace_s = cfg.server.shutdown_grace_s, "grace period over; closing remaining connections");
+        }
+    }
+    registry.close_all(grace).await;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// Resolves on SIGTERM or ctrl-c.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        if let Err(e) = tokio::signal::ctrl_c().await {
+            tracing::error!(error = %e, "cannot listen for ctrl-c");
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "cannot listen for SIGTERM");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}

@@ -1,0 +1,485 @@
+//! `sgnav bench`: prints per-stage frame times (median, p95), the memory of one session,
+//! planner time on a large explored map, and throughput and latency of a loopback load run
+//! against a real server. Numbers, not assertions: tests never time anything.
+
+use crate::api;
+use crate::config::Config;
+use crate::geom::{Intrinsics, Pose};
+use crate::mapping::{self, FmmWorkspace, bench_support};
+use crate::navigation::Navigator;
+use crate::perception::{
+    self, ImageData, Limits, RawDetection, RawFrame, RawImage, encode_png16_mm, encode_rle,
+};
+use crate::session::spec::{CameraRequest, CreateSessionRequest, OptionsRequest, SessionSpec};
+use base64::Engine;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicIsize, Ordering};
+use std::time::{Duration, Instant};
+
+/// Counts live heap bytes so the bench can report what one session really holds.
+pub struct CountingAlloc;
+
+static LIVE_BYTES: AtomicIsize = AtomicIsize::new(0);
+
+// SAFETY: forwards to the system allocator unchanged; only adds bookkeeping.
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: same contract as System::alloc.
+        let p = unsafe { System.alloc(layout) };
+        if !p.is_null() {
+            LIVE_BYTES.fetch_add(layout.size() as isize, Ordering::Relaxed);
+        }
+        p
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as System::dealloc.
+        unsafe { System.dealloc(ptr, layout) };
+        LIVE_BYTES.fetch_sub(layout.size() as isize, Ordering::Relaxed);
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: same contract as System::alloc_zeroed.
+        let p = unsafe { System.alloc_zeroed(layout) };
+        if !p.is_null() {
+            LIVE_BYTES.fetch_add(layout.size() as isize, Ordering::Relaxed);
+        }
+        p
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        // SAFETY: same contract as System::realloc.
+        let p = unsafe { System.realloc(ptr, layout, new_size) };
+        if !p.is_null() {
+            LIVE_BYTES.fetch_add(
+                new_size as isize - layout.size() as isize,
+                Ordering::Relaxed,
+            );
+        }
+        p
+    }
+}
+
+/// Live heap bytes, when the binary installed [`CountingAlloc`] (zero otherwise).
+pub fn live_bytes() -> isize {
+    LIVE_BYTES.load(Ordering::Relaxed)
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct BenchArgs {
+    /// Iterations of each in-process stage measurement.
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+    /// Concurrent sessions in the load run.
+    #[arg(long, default_value_t = 50)]
+    pub load_sessions: usize,
+    /// Duration of the load run.
+    #[arg(long, default_value_t = 10.0)]
+    pub load_seconds: f64,
+    /// Skip the loopback load run.
+    #[arg(long)]
+    pub skip_load: bool,
+    /// Side of the explored square for the large-map planning measurement.
+    #[arg(long, default_value_t = 20.0)]
+    pub explored_side_m: f32,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Summary {
+    median: f64,
+    p95: f64,
+    p99: f64,
+    n: usize,
+}
+
+fn summarize(mut v: Vec<f64>) -> Summary {
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| -> f64 {
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        let i = ((v.len() as f64 - 1.0) * q).round() as usize;
+        v.get(i).copied().unwrap_or(f64::NAN)
+    };
+    Summary {
+        median: at(0.5),
+        p95: at(0.95),
+        p99: at(0.99),
+        n: v.len(),
+    }
+}
+
+fn row(name: &str, s: Summary) {
+    println!(
+        "{name:<44} median {:>8.3} ms   p95 {:>8.3} ms   (n={})",
+        s.median, s.p95, s.n
+    );
+}
+
+const WIDTH: u32 = 640;
+const HEIGHT: u32 = 480;
+const TURN_RAD: f32 = std::f32::consts::PI / 6.0;
+
+/// Ten detections spread over the image, a mix of masks and boxes, one of them the goal.
+fn detections(w: u32, h: u32) -> Vec<RawDetection> {
+    let labels = [
+        "chair", "table", "sofa", "tv", "plant", "bed", "cabinet", "shelf", "lamp", "chair",
+    ];
+    labels
+        .iter()
+        .enumerate()
+        .map(|(i, label)| {
+            let x0 = (i as u32 * w / 12).min(w - 40);
+            let y0 = (h / 3 + (i as u32 % 3) * 20).min(h - 60);
+            let (x1, y1) = (x0 + 40, y0 + 60);
+            let mut mask = vec![false; (w * h) as usize];
+            for v in y0..y1 {
+                for u in x0..x1 {
+                    mask[(v * w + u) as usize] = true;
+                }
+            }
+            RawDetection {
+                label: (*label).to_string(),
+                score: 0.5 + 0.04 * i as f64,
+                bbox: Some([f64::from(x0), f64::from(y0), f64::from(x1), f64::from(y1)]),
+                mask: if i % 2 == 0 {
+                    Some(encode_rle(&mask, h, w))
+                } else {
+                    None
+                },
+            }
+        })
+        .collect()
+}
+
+struct SyntheticFrame {
+    pose: Pose,
+    png_b64: String,
+}
+
+fn synthetic_frames(k: &Intrinsics) -> anyhow::Result<Vec<SyntheticFrame>> {
+    (0..12)
+        .map(|i| {
+            let pose = Pose::horizontal(
+                [-1.0, -0.4, bench_support::CAMERA_HEIGHT_M],
+                0.2 + TURN_RAD * i as f32,
+            );
+            let depth = bench_support::room_depth(
+                k,
+                &pose,
+                bench_support::ROOM_HALF_SIDE_M,
+                bench_support::ROOM_WALL_HEIGHT_M,
+            );
+            let png =
+                encode_png16_mm(&depth, k.width, k.height).map_err(|e| anyhow::anyhow!("{e}"))?;
+            Ok(SyntheticFrame {
+                pose,
+                png_b64: base64::engine::general_purpose::STANDARD.encode(png),
+            })
+        })
+        .collect()
+}
+
+fn raw(seq: u64, f: &SyntheticFrame, dets: &[RawDetection]) -> RawFrame {
+    let p = f.pose.position();
+    let q = f.pose.orientation_xyzw();
+    RawFrame {
+        seq,
+        timestamp_s: seq as f64 * 0.1,
+        position: [f64::from(p.x), f64::from(p.y), f64::from(p.z)],
+        orientation_xyzw: q.map(f64::from),
+        depth: RawImage {
+            encoding: "png16_mm".to_string(),
+            data: ImageData::Base64(f.png_b64.clone()),
+        },
+        rgb: None,
+        detections: dets.to_vec(),
+    }
+}
+
+fn bench_request() -> CreateSessionRequest {
+    CreateSessionRequest {
+        goal: "chair".to_string(),
+        camera: CameraRequest {
+            width: WIDTH,
+            height: HEIGHT,
+            hfov_deg: Some(79.0),
+            ..Default::default()
+        },
+        agent: None,
+        options: Some(OptionsRequest {
+            policy: Some("fbe".to_string()),
+            ..Default::default()
+        }),
+    }
+}
+
+fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
+    let cfg = Config::default();
+    let spec = SessionSpec::resolve(&bench_request(), &cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let k = spec.intrinsics();
+    let frames = synthetic_frames(&k)?;
+    let dets = detections(WIDTH, HEIGHT);
+    let limits = Limits::default();
+    println!(
+        "== per-frame stages: {WIDTH}x{HEIGHT} png16_mm depth, {} detections",
+        dets.len()
+    );
+
+    let mut decode_ms = Vec::with_capacity(args.frames);
+    let mut decoded = Vec::with_capacity(frames.len());
+    for i in 0..args.frames {
+        let f = &frames[i % frames.len()];
+        let r = raw(i as u64, f, &dets);
+        let t = Instant::now();
+        let frame =
+            perception::decode_frame(&r, &k, &limits).map_err(|e| anyhow::anyhow!("{e}"))?;
+        decode_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        if decoded.len() < frames.len() {
+            decoded.push(frame);
+        }
+    }
+    row(
+        "decode (base64 + png16 + 10 detections)",
+        summarize(decode_ms),
+    );
+
+    let mut params = spec.nav_params(&cfg);
+    params.look_around = false;
+    let before = live_bytes();
+    let mut nav = Navigator::new(params.clone());
+    let mut map_ms = Vec::new();
+    let mut plan_ms = Vec::new();
+    for i in 0..args.frames {
+        let Some(f) = decoded.get(i % decoded.len()) else {
+            break;
+        };
+        let mut f = f.clone();
+        f.seq = i as u64;
+        let d = nav.step(&f);
+        map_ms.push(d.timings_ms.map);
+        plan_ms.push(d.timings_ms.plan);
+    }
+    let session_bytes = live_bytes() - before;
+    row(
+        "map update (integrate depth + goal lifting)",
+        summarize(map_ms),
+    );
+    row(
+        "plan (frontiers + FMM + path, 4x4 m room)",
+        summarize(plan_ms),
+    );
+
+    let grid = bench_support::explored_grid(args.explored_side_m, 7)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut ws = FmmWorkspace::new();
+    let source = grid
+        .world_to_cell([0.0, 0.0])
+        .ok_or_else(|| anyhow::anyhow!("origin outside the grid"))?;
+    let mut big_ms = Vec::new();
+    for _ in 0..args.frames.min(100) {
+        let t = Instant::now();
+        let frontiers = mapping::find_frontiers(&grid, 8);
+        let field = ws
+            .compute(&grid, source, None)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let nearest = frontiers
+            .iter()
+            .filter_map(|f| {
+                f.cells
+                    .iter()
+                    .filter_map(|&(x, y)| field.distance_m(x, y).map(|d| (d, (x, y))))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((_, cell)) = nearest {
+            let _ = mapping::plan_path(field, cell, mapping::DEFAULT_WAYPOINT_SPACING_M);
+        }
+        big_ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    row(
+        &format!(
+            "plan on 800x800, {:.0}x{:.0} m explored",
+            args.explored_side_m, args.explored_side_m
+        ),
+        summarize(big_ms),
+    );
+    if live_bytes() == 0 && session_bytes == 0 {
+        println!("session memory: not measured (binary without the counting allocator)");
+    } else {
+        println!(
+            "session memory after {} frames: {:.2} MiB live heap (target <= 8 MiB)",
+            args.frames,
+            session_bytes as f64 / (1024.0 * 1024.0)
+        );
+    }
+    drop(nav);
+    Ok(())
+}
+
+#[derive(Default)]
+struct LoadStats {
+    latencies_ms: Vec<f64>,
+    ok: u64,
+    busy: u64,
+    busy_without_retry_after: u64,
+    other: u64,
+}
+
+async fn load_bench(args: &BenchArgs) -> anyhow::Result<()> {
+    let mut cfg = Config::default();
+    cfg.server.listen = "127.0.0.1:0".to_string();
+    cfg.session.idle_timeout_s = 600.0;
+    let cfg = Arc::new(cfg);
+    let (listener, addr) = api::bind(&cfg).await?;
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(api::serve(cfg.clone(), listener, async move {
+        let _ = stop_rx.await;
+    }));
+    let base = format!("http://{addr}");
+    let client = reqwest::Client::builder()
+        .pool_max_idle_per_host(256)
+        .build()?;
+    let k = Intrinsics::from_hfov(WIDTH, HEIGHT, 79f32.to_radians());
+    let frames = Arc::new(synthetic_frames(&k)?);
+    let body_tail: Arc<Vec<String>> = Arc::new(
+        frames
+            .iter()
+            .map(|f| {
+                let p = f.pose.position();
+                let q = f.pose.orientation_xyzw();
+                let det = serde_json::json!([{"label": "chair", "score": 0.8, "bbox": [300, 200, 340, 260]}]);
+                format!(
+                    "\"timestamp_s\":0.0,\"pose\":{{\"position\":[{},{},{}],\"orientation\":[{},{},{},{}]}},\"depth\":{{\"encoding\":\"png16_mm\",\"data\":\"{}\"}},\"detections\":{}}}",
+                    p.x, p.y, p.z, q[0], q[1], q[2], q[3], f.png_b64, det
+                )
+            })
+            .collect(),
+    );
+    let mut ids = Vec::new();
+    for _ in 0..args.load_sessions {
+        let resp = client
+            .post(format!("{base}/v1/sessions"))
+            .json(&bench_request())
+            .send()
+            .await?;
+        let v: serde_json::Value = resp.json().await?;
+        let id = v
+            .get("session_id")
+            .and_then(|s| s.as_str())
+            .ok_or_else(|| anyhow::anyhow!("no session_id in {v}"))?;
+        ids.push(id.to_string());
+    }
+    println!(
+        "== load: {} sessions, closed loop (one frame in flight per session), {:.0} s, {WIDTH}x{HEIGHT} png16 frames over loopback",
+        ids.len(),
+        args.load_seconds
+    );
+    let deadline = Instant::now() + Duration::from_secs_f64(args.load_seconds);
+    let started = Instant::now();
+    let mut tasks = Vec::new();
+    for id in ids.clone() {
+        let client = client.clone();
+        let base = base.clone();
+        let tails = body_tail.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut st = LoadStats::default();
+            let mut seq = 0u64;
+            while Instant::now() < deadline {
+                seq += 1;
+                let tail = &tails[(seq as usize) % tails.len()];
+                let body = format!("{{\"seq\":{seq},{tail}");
+                let t = Instant::now();
+                let res = client
+                    .post(format!("{base}/v1/sessions/{id}/frames"))
+                    .header("content-type", "application/json")
+                    .body(body)
+                    .send()
+                    .await;
+                match res {
+                    Ok(r) if r.status().is_success() => {
+                        let _ = r.bytes().await;
+                        st.ok += 1;
+                        st.latencies_ms.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
+                    Ok(r) if r.status().as_u16() == 429 => st.busy += 1,
+                    _ => st.other += 1,
+                }
+            }
+            st
+        }));
+    }
+    let mut total = LoadStats::default();
+    for t in tasks {
+        let st = t.await?;
+        total.ok += st.ok;
+        total.busy += st.busy;
+        total.other += st.other;
+        total.latencies_ms.extend(st.latencies_ms);
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let s = summarize(std::mem::take(&mut total.latencies_ms));
+    println!(
+        "sustained {:.1} frames/s; latency p50 {:.1} ms, p99 {:.1} ms; ok {}, 429 {}, other errors {}",
+        total.ok as f64 / elapsed,
+        s.median,
+        s.p99,
+        total.ok,
+        total.busy,
+        total.other
+    );
+
+    // Above capacity: each of 5 sessions receives a burst of 3x its mailbox at once.
+    let capacity = cfg.session.mailbox_capacity;
+    let burst = capacity * 3;
+    println!("== overload: 5 sessions, bursts of {burst} concurrent frames (mailbox {capacity})");
+    let mut over = LoadStats::default();
+    for (n, id) in ids.iter().take(5).enumerate() {
+        let mut futs = Vec::new();
+        for j in 0..burst {
+            let seq = 1_000_000 + (n * burst + j) as u64;
+            let tail = &body_tail[j % body_tail.len()];
+            let body = format!("{{\"seq\":{seq},{tail}");
+            futs.push(
+                client
+                    .post(format!("{base}/v1/sessions/{id}/frames"))
+                    .header("content-type", "application/json")
+                    .body(body)
+                    .send(),
+            );
+        }
+        for r in futures::future::join_all(futs).await {
+            match r {
+                Ok(r) if r.status().is_success() => over.ok += 1,
+                Ok(r) if r.status().as_u16() == 429 => {
+                    over.busy += 1;
+                    if r.headers().get("retry-after").is_none() {
+                        over.busy_without_retry_after += 1;
+                    }
+                }
+                // A later seq overtaking an earlier one in the burst is a correct 409.
+                Ok(r) if r.status().as_u16() == 409 => over.ok += 0,
+                _ => over.other += 1,
+            }
+        }
+    }
+    println!(
+        "accepted {}, 429 {} ({} without Retry-After), other errors {}",
+        over.ok, over.busy, over.busy_without_retry_after, over.other
+    );
+    let _ = stop_tx.send(());
+    server.await??;
+    Ok(())
+}
+
+pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
+    if cfg!(debug_assertions) {
+        println!(
+            "note: debug build; use `cargo run --release -- bench` for representative numbers"
+        );
+    }
+    let a = args.clone();
+    tokio::task::spawn_blocking(move || stage_bench(&a)).await??;
+    if !args.skip_load {
+        load_bench(&args).await?;
+    }
+    Ok(())
+}

@@ -1,0 +1,17 @@
+//! sgnav: the navigation brain for fleets of robots. SG-Nav object-goal navigation as a
+//! long-running service: sessions are actors, frames go in, decisions come out.
+//!
+//! Dependency direction: `api → session → {perception, mapping, navigation, graph}`;
+//! `sim` and `bench` are clients of the public API.
+
+pub mod api;
+pub mod bench;
+pub mod config;
+pub mod geom;
+pub mod graph;
+pub mod mapping;
+pub mod metrics;
+pub mod navigation;
+pub mod perception;
+pub mod session;
+pub mod telemetry;

@@ -1,0 +1,128 @@
+//! Prometheus metrics shared by the API and the session actors.
+
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
+use prometheus_client::registry::Registry;
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct OutcomeLabels {
+    pub outcome: &'static str,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct DecisionLabels {
+    pub action: &'static str,
+    pub mode: &'static str,
+    pub policy: &'static str,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct RejectLabels {
+    pub problem: &'static str,
+    pub transport: &'static str,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct StageLabels {
+    pub stage: &'static str,
+}
+
+pub struct Metrics {
+    registry: Registry,
+    pub frames: Family<OutcomeLabels, Counter>,
+    pub decisions: Family<DecisionLabels, Counter>,
+    pub rejected: Family<RejectLabels, Counter>,
+    pub stage_seconds: Family<StageLabels, Histogram>,
+    pub active_sessions: Gauge,
+    pub sessions_created: Counter,
+    pub sessions_closed: Family<OutcomeLabels, Counter>,
+    pub actor_panics: Counter,
+}
+
+fn stage_histogram() -> Histogram {
+    // 50 µs .. ~1.6 s: frame stages live in the sub-millisecond to tens-of-ms range.
+    Histogram::new(exponential_buckets(5e-5, 2.0, 16))
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Metrics {
+    pub fn new() -> Self {
+        let mut registry = Registry::with_prefix("sgnav");
+        let frames = Family::<OutcomeLabels, Counter>::default();
+        let decisions = Family::<DecisionLabels, Counter>::default();
+        let rejected = Family::<RejectLabels, Counter>::default();
+        let stage_seconds = Family::<StageLabels, Histogram>::new_with_constructor(
+            stage_histogram as fn() -> Histogram,
+        );
+        let active_sessions = Gauge::default();
+        let sessions_created = Counter::default();
+        let sessions_closed = Family::<OutcomeLabels, Counter>::default();
+        let actor_panics = Counter::default();
+        registry.register("frames", "Frames received, by outcome", frames.clone());
+        registry.register("decisions", "Decisions returned", decisions.clone());
+        registry.register(
+            "rejected_inputs",
+            "Requests rejected with a problem response, by problem type",
+            rejected.clone(),
+        );
+        registry.register(
+            "stage_duration_seconds",
+            "Per-frame processing time by stage (decode, map, plan, total)",
+            stage_seconds.clone(),
+        );
+        registry.register(
+            "active_sessions",
+            "Live session actors",
+            active_sessions.clone(),
+        );
+        registry.register(
+            "sessions_created",
+            "Sessions opened",
+            sessions_created.clone(),
+        );
+        registry.register(
+            "sessions_closed",
+            "Sessions closed, by reason",
+            sessions_closed.clone(),
+        );
+        registry.register(
+            "actor_panics",
+            "Session actors that panicked",
+            actor_panics.clone(),
+        );
+        Self {
+            registry,
+            frames,
+            decisions,
+            rejected,
+            stage_seconds,
+            active_sessions,
+            sessions_created,
+            sessions_closed,
+            actor_panics,
+        }
+    }
+
+    pub fn observe_stage(&self, stage: &'static str, ms: f64) {
+        self.stage_seconds
+            .get_or_create(&StageLabels { stage })
+            .observe(ms / 1000.0);
+    }
+
+    /// Prometheus text exposition format.
+    pub fn encode(&self) -> String {
+        let mut out = String::new();
+        if prometheus_client::encoding::text::encode(&mut out, &self.registry).is_err() {
+            out.clear();
+        }
+        out
+    }
+}

@@ -1,0 +1,16 @@
+//! Decisions: the per-session navigator (map update, goal tracking, frontier choice,
+//! local control) and the types it answers with.
+
+mod decision;
+mod goal;
+mod map_render;
+mod navigator;
+mod policy;
+
+pub use decision::{
+    Action, Decision, Explanation, GoalCandidate, Mode, SubgraphExplanation, Target, TargetKind,
+    Timings,
+};
+pub use goal::{GoalObject, GoalTracker};
+pub use navigator::{MapImage, NavParams, Navigator};
+pub use policy::{OptionError, Policy, Reasoner};

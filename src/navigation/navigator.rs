@@ -1,0 +1,904 @@
+//! The per-session navigator: map update, goal tracking and the decision for one frame.
+//! It is synchronous and owned by exactly one actor, so it needs no locking.
+
+use super::decision::{
+    Action, Decision, Explanation, GoalCandidate, Mode, Target, TargetKind, Timings,
+};
+use super::goal::GoalTracker;
+use super::policy::Policy;
+use crate::geom::{Intrinsics, wrap_angle_rad};
+use crate::graph::{BBox3, GraphNode, NodeKind, SceneGraph};
+use crate::mapping::{
+    self, Cell, CellRect, ControllerParams, DepthView, DistanceField, FmmWorkspace, Frontier,
+    GridGeometry, GridSpec, IntegrateParams, Integrator, OccupancyGrid, StuckDetector, StuckParams,
+    TraversableMask,
+};
+use crate::perception::{Frame, LiftParams, lift_detection};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::Instant;
+
+/// Everything a navigator needs, resolved from the session spec and the configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NavParams {
+    pub goal_label: String,
+    pub policy: Policy,
+    pub seed: u64,
+    pub max_steps: u32,
+    pub success_distance_m: f32,
+    pub camera: Intrinsics,
+    pub agent_radius_m: f32,
+    pub camera_height_m: f32,
+    pub forward_step_m: f32,
+    pub turn_rad: f32,
+    pub grid: GridSpec,
+    pub integrate: IntegrateParams,
+    pub lift: LiftParams,
+    pub min_frontier_cells: usize,
+    pub min_frontier_distance_m: f32,
+    pub look_around: bool,
+    pub lookahead_m: f32,
+    pub heading_tolerance_rad: f32,
+    pub collision_threshold_m: f32,
+    pub goal_min_observations: u32,
+    pub goal_min_score: f32,
+}
+
+/// A rendered top-down map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapImage {
+    pub png: Vec<u8>,
+    /// World position of the image's lower-left corner.
+    pub origin_x_m: f64,
+    pub origin_y_m: f64,
+    pub cell_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PlanarPose {
+    xy_m: [f32; 2],
+    yaw_rad: f32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct FrontierTarget {
+    point_m: [f32; 2],
+    reason: String,
+}
+
+/// Forward steps without progress before the current target is given up.
+const STUCK_STEPS_BEFORE_BLACKLIST: usize = 3;
+/// A blacklisted target suppresses frontier cells this close to it.
+const BLACKLIST_RADIUS_M: f32 = 0.5;
+/// Reaching this close to a frontier target counts as arrival.
+const TARGET_REACHED_M: f32 = 0.35;
+/// Margin inside the success distance at which the agent stops, for pose noise.
+const STOP_MARGIN_M: f32 = 0.15;
+/// Steps spent at a candidate without a new sighting before it is rejected.
+const VERIFY_STEPS: u32 = 6;
+/// Steps an approach may go without getting closer before the candidate is rejected.
+const APPROACH_PATIENCE_STEPS: u32 = 40;
+/// While approaching a goal, the path end counts as reached only this close.
+const APPROACH_ARRIVED_M: f32 = 0.08;
+/// Obstacle disk stamped where a forward step was blocked.
+const COLLISION_MARK_RADIUS_M: f32 = 0.08;
+
+pub struct Navigator {
+    p: NavParams,
+    grid: Option<OccupancyGrid>,
+    integrator: Integrator,
+    fmm: FmmWorkspace,
+    stuck: StuckDetector,
+    step: u64,
+    look_around_left: usize,
+    last: Option<(PlanarPose, mapping::Action)>,
+    target: Option<FrontierTarget>,
+    blacklist: Vec<[f32; 2]>,
+    goals: GoalTracker,
+    trajectory: Vec<[f32; 2]>,
+    frontiers: Vec<[f32; 2]>,
+    rng: ChaCha8Rng,
+    done: Option<String>,
+    /// Candidate being verified: (object id, steps spent without a new sighting).
+    verify: Option<(u32, u32)>,
+    /// Approach progress: (object id, best distance so far, steps since it improved).
+    approach: Option<(u32, f32, u32)>,
+}
+
+impl Navigator {
+    pub fn new(p: NavParams) -> Self {
+        let look_around_left = if p.look_around {
+            mapping::look_around_actions(p.turn_rad)
+        } else {
+            0
+        };
+        let stuck = StuckDetector::new(StuckParams {
+            min_forward_progress_m: p.collision_threshold_m,
+            forward_step_m: p.forward_step_m,
+        });
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(p.seed),
+            p,
+            grid: None,
+            integrator: Integrator::new(),
+            fmm: FmmWorkspace::new(),
+            stuck,
+            step: 0,
+            look_around_left,
+            last: None,
+            target: None,
+            blacklist: Vec::new(),
+            goals: GoalTracker::default(),
+            trajectory: Vec::new(),
+            frontiers: Vec::new(),
+            done: None,
+            verify: None,
+            approach: None,
+        }
+    }
+
+    pub fn graph_version(&self) -> u64 {
+        self.goals.version
+    }
+
+    pub fn graph_size(&self) -> (usize, usize) {
+        (self.goals.objects().len(), 0)
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    fn controller(&self) -> ControllerParams {
+        ControllerParams {
+            forward_step_m: self.p.forward_step_m,
+            turn_rad: self.p.turn_rad,
+            lookahead_m: self.p.lookahead_m,
+            heading_tolerance_rad: self.p.heading_tolerance_rad,
+            goal_radius_m: (self.p.forward_step_m * 0.8).min(TARGET_REACHED_M),
+        }
+    }
+
+    /// Processes one validated frame and decides the next action.
+    pub fn step(&mut self, frame: &Frame) -> Decision {
+        self.step += 1;
+        let pos = frame.pose.position();
+        let pose = PlanarPose {
+            xy_m: [pos.x, pos.y],
+            yaw_rad: frame.pose.yaw_rad(),
+        };
+        let map_started = Instant::now();
+        let map_ok = self.update_map(frame, pose);
+        self.observe_goals(frame);
+        let map_ms = map_started.elapsed().as_secs_f64() * 1000.0;
+        let plan_started = Instant::now();
+        let mut decision = match map_ok {
+            Ok(()) => self.decide(pose),
+            Err(reason) => self.finish(reason),
+        };
+        decision.seq = frame.seq;
+        decision.step = self.step;
+        decision.timings_ms = Timings {
+            decode: 0.0,
+            map: map_ms,
+            plan: plan_started.elapsed().as_secs_f64() * 1000.0,
+            total: 0.0,
+        };
+        self.last = Some((pose, decision.action_as_mapping()));
+        self.trajectory.push(pose.xy_m);
+        decision
+    }
+
+    fn update_map(&mut self, frame: &Frame, pose: PlanarPose) -> Result<(), String> {
+        if self.grid.is_none() {
+            let grid = OccupancyGrid::with_inflation(self.p.grid, pose.xy_m, self.p.agent_radius_m)
+                .map_err(|e| format!("cannot create the map: {e}"))?;
+            self.grid = Some(grid);
+        }
+        let Some(grid) = self.grid.as_mut() else {
+            return Err("map unavailable".to_string());
+        };
+        if grid.world_to_cell(pose.xy_m).is_none() {
+            return Err(format!(
+                "the agent at ({:.2}, {:.2}) left the {:.0} m map; open a new session",
+                pose.xy_m[0],
+                pose.xy_m[1],
+                grid.spec().size_cells as f32 * grid.cell_m()
+            ));
+        }
+        if let Some((before, action)) = self.last {
+            let report = self.stuck.update(
+                mapping::controller::PlanarPose {
+                    xy_m: before.xy_m,
+                    yaw_rad: before.yaw_rad,
+                },
+                action,
+                mapping::controller::PlanarPose {
+                    xy_m: pose.xy_m,
+                    yaw_rad: pose.yaw_rad,
+                },
+            );
+            if let Some(p) = report.collision_point_m {
+                stamp_obstacle(grid, p, COLLISION_MARK_RADIUS_M);
+            }
+            if report.no_progress_steps >= STUCK_STEPS_BEFORE_BLACKLIST {
+                if let Some(t) = self.target.take() {
+                    self.blacklist.push(t.point_m);
+                }
+                self.stuck.reset();
+            }
+        }
+        let view = DepthView {
+            intrinsics: self.p.camera,
+            pose: frame.pose,
+            depth_m: &frame.depth.depth_m,
+            floor_z_m: frame.pose.position().z - self.p.camera_height_m,
+        };
+        self.integrator
+            .integrate(grid, &view, &self.p.integrate)
+            .map_err(|e| format!("depth integration failed: {e}"))?;
+        grid.force_free_disk(pose.xy_m, self.p.agent_radius_m);
+        Ok(())
+    }
+
+    fn observe_goals(&mut self, frame: &Frame) {
+        let mut seen = Vec::new();
+        for det in &frame.detections {
+            if det.label != self.p.goal_label || det.score < self.p.goal_min_score {
+                continue;
+            }
+            let lifted =
+                lift_detection(det, &frame.depth, &self.p.camera, &frame.pose, &self.p.lift);
+            if !lifted.is_empty() {
+                seen.push((lifted, det.score, det.label.clone()));
+            }
+        }
+        if !seen.is_empty() {
+            self.goals.observe(&seen, self.step);
+        }
+    }
+
+    fn finish(&mut self, reason: String) -> Decision {
+        self.done = Some(reason.clone());
+        self.decision(
+            Action::Stop,
+            Mode::Done,
+            Target::none(reason.clone()),
+            Vec::new(),
+            reason,
+        )
+    }
+
+    fn decision(
+        &self,
+        action: Action,
+        mode: Mode,
+        target: Target,
+        path: Vec<[f32; 2]>,
+        summary: String,
+    ) -> Decision {
+        let waypoint = path
+            .get(1)
+            .or(path.first())
+            .map(|p| [f64::from(p[0]), f64::from(p[1])]);
+        Decision {
+            seq: 0,
+            step: 0,
+            action,
+            waypoint,
+            path: path
+                .iter()
+                .map(|p| [f64::from(p[0]), f64::from(p[1])])
+                .collect(),
+            mode,
+            target,
+            explanation: Explanation {
+                summary,
+                subgraphs: Vec::new(),
+            },
+            goal_candidate: None,
+            timings_ms: Timings::default(),
+        }
+    }
+
+    fn decide(&mut self, pose: PlanarPose) -> Decision {
+        if let Some(reason) = &self.done {
+            let reason = reason.clone();
+            return self.with_candidate(
+                self.decision(
+                    Action::Stop,
+                    Mode::Done,
+                    Target::none(reason.clone()),
+                    Vec::new(),
+                    reason,
+                ),
+                pose,
+            );
+        }
+        if self.step > u64::from(self.p.max_steps) {
+            let d = self.finish(format!(
+                "step budget of {} exhausted; goal not found",
+                self.p.max_steps
+            ));
+            return self.with_candidate(d, pose);
+        }
+        let has_candidate = self.goals.best(pose.xy_m).is_some();
+        if self.look_around_left > 0 && !has_candidate {
+            self.look_around_left -= 1;
+            let d = self.decision(
+                Action::TurnLeft,
+                Mode::LookAround,
+                Target::none("initial 360° look-around"),
+                Vec::new(),
+                format!(
+                    "looking around before exploring ({} turns left)",
+                    self.look_around_left
+                ),
+            );
+            return d;
+        }
+        self.look_around_left = 0;
+        let d = if has_candidate {
+            self.approach_goal(pose)
+        } else {
+            None
+        };
+        let d = match d {
+            Some(d) => d,
+            None => self.explore(pose),
+        };
+        self.with_candidate(d, pose)
+    }
+
+    fn with_candidate(&self, mut d: Decision, pose: PlanarPose) -> Decision {
+        if let Some(o) = self.goals.best(pose.xy_m) {
+            d.goal_candidate = Some(GoalCandidate {
+                node_id: o.node_id(),
+                label: o.label.clone(),
+                credibility: f64::from(o.observations),
+                threshold: f64::from(self.p.goal_min_observations),
+                observations: o.observations,
+                position: [f64::from(o.centroid_m[0]), f64::from(o.centroid_m[1])],
+                distance_m: f64::from(o.footprint_distance_m(pose.xy_m)),
+            });
+        }
+        d
+    }
+
+    /// `None` when the candidate was just given up and the agent should explore instead.
+    fn approach_goal(&mut self, pose: PlanarPose) -> Option<Decision> {
+        let obj = self.goals.best(pose.xy_m)?.clone();
+        let dist_m = obj.footprint_distance_m(pose.xy_m);
+        let stop_m =
+            (self.p.success_distance_m - STOP_MARGIN_M).max(self.p.success_distance_m * 0.5);
+        let confirmed = obj.observations >= self.p.goal_min_observations;
+        let target = Target {
+            kind: TargetKind::Object,
+            frontier_id: None,
+            node_id: Some(obj.node_id()),
+            position: Some([f64::from(obj.centroid_m[0]), f64::from(obj.centroid_m[1])]),
+            distance_m: Some(f64::from(dist_m)),
+            score: Some(f64::from(obj.mean_score())),
+            reason: format!("{} seen {} times", obj.label, obj.observations),
+        };
+        if dist_m <= stop_m {
+            if confirmed {
+                let reason = format!(
+                    "found {}: seen in {} frames, {:.2} m away",
+                    obj.label, obj.observations, dist_m
+                );
+                self.done = Some(reason.clone());
+                return Some(self.decision(Action::Stop, Mode::Done, target, Vec::new(), reason));
+            }
+            // Close but not yet believed: face it and look again.
+            let seen_at = obj.last_step;
+            let waited = match self.verify {
+                Some((id, _)) if id == obj.id && seen_at == self.step => 0,
+                Some((id, n)) if id == obj.id => n + 1,
+                _ => 0,
+            };
+            self.verify = Some((obj.id, waited));
+            if waited >= VERIFY_STEPS {
+                self.goals.reject(
+                    obj.id,
+                    format!("not seen again in {VERIFY_STEPS} steps at {:.2} m", dist_m),
+                );
+                self.verify = None;
+                return None;
+            }
+            let bearing =
+                (obj.centroid_m[1] - pose.xy_m[1]).atan2(obj.centroid_m[0] - pose.xy_m[0]);
+            let err = wrap_angle_rad(bearing - pose.yaw_rad);
+            let action = if err > 0.0 {
+                Action::TurnLeft
+            } else {
+                Action::TurnRight
+            };
+            return Some(self.decision(
+                action,
+                Mode::Verify,
+                target,
+                Vec::new(),
+                format!(
+                    "re-observing {} ({} of {} sightings needed)",
+                    obj.label, obj.observations, self.p.goal_min_observations
+                ),
+            ));
+        }
+        // Approach progress watchdog.
+        let (best, since) = match self.approach {
+            Some((id, best, since)) if id == obj.id => {
+                if dist_m < best - 0.05 {
+                    (dist_m, 0)
+                } else {
+                    (best, since + 1)
+                }
+            }
+            _ => (dist_m, 0),
+        };
+        self.approach = Some((obj.id, best, since));
+        if since > APPROACH_PATIENCE_STEPS {
+            self.goals.reject(
+                obj.id,
+                format!("no progress toward it for {APPROACH_PATIENCE_STEPS} steps"),
+            );
+            self.approach = None;
+            return None;
+        }
+        let grid = self.grid.as_ref()?;
+        let geometry = grid.geometry();
+        let source = grid.world_to_cell(pose.xy_m)?;
+        let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
+        let field = self.fmm.compute(&mask, source, None).ok()?;
+        // The reachable cell within stop distance of the footprint that is nearest by path;
+        // failing that, the reachable cell nearest the footprint.
+        let reach = stop_m * 0.9;
+        let margin = (reach / geometry.cell_m).ceil() as usize + 1;
+        let lo = geometry.world_to_cell_f([obj.min_m[0], obj.min_m[1]]);
+        let hi = geometry.world_to_cell_f([obj.max_m[0], obj.max_m[1]]);
+        let rect = clamp_rect(lo, hi, margin, &geometry);
+        let mut best_in: Option<((usize, usize), f32)> = None;
+        let mut best_near: Option<((usize, usize), f32, f32)> = None;
+        for iy in rect.y0..rect.y1 {
+            for ix in rect.x0..rect.x1 {
+                let Some(g) = field.distance_m(ix, iy) else {
+                    continue;
+                };
+                let c = geometry.cell_center_m(ix, iy);
+                let d = obj.footprint_distance_m(c);
+                if d <= reach {
+                    if best_in.is_none_or(|(_, bg)| g < bg) {
+                        best_in = Some(((ix, iy), g));
+                    }
+                } else if best_near
+                    .is_none_or(|(_, bd, bg)| d < bd - 1e-3 || ((d - bd).abs() <= 1e-3 && g < bg))
+                {
+                    best_near = Some(((ix, iy), d, g));
+                }
+            }
+        }
+        let goal_cell = best_in.map(|(c, _)| c).or(best_near.map(|(c, _, _)| c));
+        let Some(goal_cell) = goal_cell else {
+            // Nothing known near it is reachable yet: explore, which also reveals the way.
+            return None;
+        };
+        let path = mapping::plan_path(field, goal_cell, mapping::DEFAULT_WAYPOINT_SPACING_M)?;
+        // The stop test above decides arrival here; the path end only says where to go.
+        let action = self.follow(pose, &path, Some(obj.centroid_m), APPROACH_ARRIVED_M);
+        let summary = format!(
+            "approaching {} ({} sightings, {:.1} m away)",
+            obj.label, obj.observations, dist_m
+        );
+        Some(self.decision(action, Mode::Approach, target, path, summary))
+    }
+
+    fn explore(&mut self, pose: PlanarPose) -> Decision {
+        let Some(grid) = self.grid.as_ref() else {
+            return self.finish("no map".to_string());
+        };
+        let Some(source) = grid.world_to_cell(pose.xy_m) else {
+            return self.finish("the agent left the map".to_string());
+        };
+        let frontiers = mapping::find_frontiers(grid, self.p.min_frontier_cells);
+        self.frontiers = frontiers.iter().map(|f| f.centroid_m).collect();
+        let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
+        let geometry = grid.geometry();
+        let field = match self.fmm.compute(&mask, source, None) {
+            Ok(f) => f,
+            Err(e) => return self.finish(format!("planner failed: {e}")),
+        };
+        let candidates = reachable_frontiers(&frontiers, field, &self.blacklist, &geometry);
+        if candidates.is_empty() {
+            let area = grid.explored_area_m2();
+            let reason = format!(
+                "no reachable frontier left after exploring {area:.1} m²; {} not found",
+                self.p.goal_label
+            );
+            self.done = Some(reason.clone());
+            return self.decision(
+                Action::Stop,
+                Mode::Done,
+                Target::none(reason.clone()),
+                Vec::new(),
+                reason,
+            );
+        }
+        // Keep the current target while it is still a frontier and not reached.
+        let kept = self.target.as_ref().and_then(|t| {
+            candidates
+                .iter()
+                .filter(|c| {
+                    dist(c.cell_m, t.point_m) <= 0.5 || dist(c.centroid_m, t.point_m) <= 0.5
+                })
+                .min_by(|a, b| dist(a.cell_m, t.point_m).total_cmp(&dist(b.cell_m, t.point_m)))
+                .filter(|c| dist(c.cell_m, pose.xy_m) > TARGET_REACHED_M)
+                .cloned()
+        });
+        let (chosen, reason) = match kept {
+            Some(c) => {
+                let reason = reason_for(self.p.policy, &c);
+                (c, reason)
+            }
+            None => {
+                let far: Vec<&Candidate> = candidates
+                    .iter()
+                    .filter(|c| c.distance_m >= self.p.min_frontier_distance_m)
+                    .collect();
+                let pool: Vec<&Candidate> = if far.is_empty() {
+                    candidates.iter().collect()
+                } else {
+                    far
+                };
+                let pick = match self.p.policy {
+                    Policy::RandomFrontier => {
+                        let i = self.rng.gen_range(0..pool.len());
+                        pool.get(i).copied()
+                    }
+                    _ => pool
+                        .iter()
+                        .copied()
+                        .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m)),
+                };
+                let Some(pick) = pick.cloned() else {
+                    return self.finish("no frontier could be chosen".to_string());
+                };
+                let reason = reason_for(self.p.policy, &pick);
+                (pick, reason)
+            }
+        };
+        self.target = Some(FrontierTarget {
+            point_m: chosen.cell_m,
+            reason: reason.clone(),
+        });
+        let Some(path) =
+            mapping::plan_path(field, chosen.cell, mapping::DEFAULT_WAYPOINT_SPACING_M)
+        else {
+            self.blacklist.push(chosen.cell_m);
+            self.target = None;
+            let t = Target::none("no path to the chosen frontier; it was blacklisted");
+            return self.decision(
+                Action::TurnLeft,
+                Mode::Explore,
+                t,
+                Vec::new(),
+                "replanning".to_string(),
+            );
+        };
+        let action = self.follow(pose, &path, None, self.controller().goal_radius_m);
+        let target = Target {
+            kind: TargetKind::Frontier,
+            frontier_id: Some(chosen.id),
+            node_id: None,
+            position: Some([f64::from(chosen.cell_m[0]), f64::from(chosen.cell_m[1])]),
+            distance_m: Some(f64::from(chosen.distance_m)),
+            score: Some(1.0 / f64::from(chosen.distance_m.max(0.05))),
+            reason: reason.clone(),
+        };
+        self.decision(action, Mode::Explore, target, path, reason)
+    }
+
+    /// The next discrete action along `path`. Among the headings reachable by whole turns,
+    /// the one closest to the path direction whose forward step is free is chosen; turning
+    /// toward it, or stepping when already on it. Because the choice depends only on the
+    /// position and the path, it cannot oscillate between a planner's heading and a
+    /// blocked step. At the end of the path the agent turns to face `face` (or on the spot).
+    fn follow(
+        &self,
+        pose: PlanarPose,
+        path: &[[f32; 2]],
+        face: Option<[f32; 3]>,
+        arrived_m: f32,
+    ) -> Action {
+        let ctl = self.controller();
+        let turn_toward = |xy: [f32; 2]| {
+            let bearing = (xy[1] - pose.xy_m[1]).atan2(xy[0] - pose.xy_m[0]);
+            if wrap_angle_rad(bearing - pose.yaw_rad) > 0.0 {
+                Action::TurnLeft
+            } else {
+                Action::TurnRight
+            }
+        };
+        let Some(&goal) = path.last() else {
+            return Action::TurnLeft;
+        };
+        if dist(pose.xy_m, goal) < arrived_m {
+            return match face {
+                Some(c) => turn_toward([c[0], c[1]]),
+                None => Action::TurnLeft,
+            };
+        }
+        let aim = path
+            .iter()
+            .find(|p| dist(**p, pose.xy_m) >= ctl.lookahead_m)
+            .copied()
+            .unwrap_or(goal);
+        let desired = (aim[1] - pose.xy_m[1]).atan2(aim[0] - pose.xy_m[0]);
+        // Within tolerance of the path direction, keep going: with turns of 30° the best
+        // heading can sit 15° off, and hesitating between two equal ones goes nowhere.
+        if wrap_angle_rad(pose.yaw_rad - desired).abs() <= ctl.heading_tolerance_rad
+            && !self.forward_blocked(pose.xy_m, pose.yaw_rad)
+        {
+            return Action::MoveForward;
+        }
+        let turns = (std::f32::consts::PI / ctl.turn_rad).floor() as i32;
+        let mut best: Option<(i32, f32)> = None;
+        for k in -turns..=turns {
+            let heading = pose.yaw_rad + k as f32 * ctl.turn_rad;
+            let err = wrap_angle_rad(heading - desired).abs();
+            // Never step more than a right angle away from where the path goes.
+            if err > std::f32::consts::FRAC_PI_2 + 1e-3 || self.forward_blocked(pose.xy_m, heading)
+            {
+                continue;
+            }
+            // Prefer fewer turns among near-equal headings, so the choice is stable.
+            let cost = err + 1e-3 * k.unsigned_abs() as f32;
+            if best.is_none_or(|(_, c)| cost < c) {
+                best = Some((k, cost));
+            }
+        }
+        match best {
+            Some((0, _)) => Action::MoveForward,
+            Some((k, _)) if k > 0 => Action::TurnLeft,
+            Some(_) => Action::TurnRight,
+            None => turn_toward(aim),
+        }
+    }
+
+    /// Whether the agent's footprint (a disk of its radius) meets a mapped obstacle
+    /// anywhere along one forward step at `yaw_rad`.
+    fn forward_blocked(&self, xy_m: [f32; 2], yaw_rad: f32) -> bool {
+        let Some(grid) = self.grid.as_ref() else {
+            return true;
+        };
+        let cell_m = grid.cell_m();
+        let radius_m = self.p.agent_radius_m + 0.5 * cell_m;
+        let r_cells = (radius_m / cell_m).ceil() as i64;
+        let (s, c) = yaw_rad.sin_cos();
+        let samples = 3;
+        for i in 1..=samples {
+            let along = self.p.forward_step_m * i as f32 / samples as f32;
+            let center = [xy_m[0] + c * along, xy_m[1] + s * along];
+            let Some((cx, cy)) = grid.world_to_cell(center) else {
+                return true;
+            };
+            for dy in -r_cells..=r_cells {
+                for dx in -r_cells..=r_cells {
+                    let (x, y) = (cx as i64 + dx, cy as i64 + dy);
+                    if x < 0 || y < 0 {
+                        return true;
+                    }
+                    let cell_center = grid.cell_center_m(x as usize, y as usize);
+                    // Distance from the disk centre to the nearest point of the cell.
+                    let ex = ((cell_center[0] - center[0]).abs() - 0.5 * cell_m).max(0.0);
+                    let ey = ((cell_center[1] - center[1]).abs() - 0.5 * cell_m).max(0.0);
+                    if ex * ex + ey * ey > self.p.agent_radius_m * self.p.agent_radius_m {
+                        continue;
+                    }
+                    match grid.get(x as usize, y as usize) {
+                        Some(Cell::Obstacle) | None => return true,
+                        _ => {}
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    pub fn graph(&self, session_id: &str) -> SceneGraph {
+        let nodes = self
+            .goals
+            .objects()
+            .iter()
+            .map(|o| GraphNode {
+                id: o.node_id(),
+                kind: NodeKind::Object,
+                label: o.label.clone(),
+                confidence: f64::from(o.mean_score()),
+                position: o.centroid_m.map(f64::from),
+                bbox: BBox3 {
+                    min: o.min_m.map(f64::from),
+                    max: o.max_m.map(f64::from),
+                },
+            })
+            .collect();
+        SceneGraph {
+            session_id: session_id.to_string(),
+            version: self.goals.version,
+            nodes,
+            edges: Vec::new(),
+        }
+    }
+
+    pub fn map_image(&self) -> MapImage {
+        let rejected: Vec<[f32; 2]> = self
+            .goals
+            .objects()
+            .iter()
+            .filter(|o| o.rejected.is_some())
+            .map(|o| [o.centroid_m[0], o.centroid_m[1]])
+            .collect();
+        let active: Vec<[f32; 2]> = self
+            .goals
+            .objects()
+            .iter()
+            .filter(|o| o.rejected.is_none())
+            .map(|o| [o.centroid_m[0], o.centroid_m[1]])
+            .collect();
+        super::map_render::render(
+            self.grid.as_ref(),
+            self.p.grid,
+            &super::map_render::Overlay {
+                trajectory: &self.trajectory,
+                frontiers: &self.frontiers,
+                target: self.target.as_ref().map(|t| t.point_m),
+                goals: &active,
+                rejected: &rejected,
+            },
+        )
+    }
+}
+
+impl Decision {
+    fn action_as_mapping(&self) -> mapping::Action {
+        match self.action {
+            Action::MoveForward => mapping::Action::MoveForward,
+            Action::TurnLeft => mapping::Action::TurnLeft,
+            Action::TurnRight => mapping::Action::TurnRight,
+            Action::Stop => mapping::Action::Stop,
+        }
+    }
+}
+
+fn reason_for(policy: Policy, c: &Candidate) -> String {
+    match policy {
+        Policy::RandomFrontier => format!("random frontier, {:.1} m", c.distance_m),
+        _ => format!("nearest frontier, {:.1} m", c.distance_m),
+    }
+}
+
+fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+fn stamp_obstacle(grid: &mut OccupancyGrid, center_m: [f32; 2], radius_m: f32) {
+    let cell_m = grid.cell_m();
+    let r = (radius_m / cell_m).ceil() as i64;
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let p = [
+                center_m[0] + dx as f32 * cell_m,
+                center_m[1] + dy as f32 * cell_m,
+            ];
+            if dist(p, center_m) <= radius_m + 1e-4 {
+                grid.mark_obstacle_at(p);
+            }
+        }
+    }
+}
+
+fn clamp_rect(lo: [f32; 2], hi: [f32; 2], margin: usize, g: &GridGeometry) -> CellRect {
+    let w = g.width_cells as f32;
+    let h = g.height_cells as f32;
+    let m = margin as f32;
+    CellRect {
+        x0: (lo[0] - m).floor().clamp(0.0, w) as usize,
+        y0: (lo[1] - m).floor().clamp(0.0, h) as usize,
+        x1: (hi[0] + m).ceil().clamp(0.0, w) as usize,
+        y1: (hi[1] + m).ceil().clamp(0.0, h) as usize,
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Candidate {
+    id: u32,
+    cell: (usize, usize),
+    cell_m: [f32; 2],
+    centroid_m: [f32; 2],
+    distance_m: f32,
+}
+
+/// For every frontier, its member cell nearest by path; unreachable and blacklisted
+/// frontiers are dropped.
+fn reachable_frontiers(
+    frontiers: &[Frontier],
+    field: &DistanceField,
+    blacklist: &[[f32; 2]],
+    geometry: &GridGeometry,
+) -> Vec<Candidate> {
+    let mut out = Vec::new();
+    for f in frontiers {
+        let mut best: Option<((usize, usize), f32)> = None;
+        for &(ix, iy) in &f.cells {
+            let Some(d) = field.distance_m(ix, iy) else {
+                continue;
+            };
+            let c = geometry.cell_center_m(ix, iy);
+            if blacklist.iter().any(|b| dist(*b, c) <= BLACKLIST_RADIUS_M) {
+                continue;
+            }
+            if best.is_none_or(|(_, bd)| d < bd) {
+                best = Some(((ix, iy), d));
+            }
+        }
+        if let Some((cell, d)) = best {
+            out.push(Candidate {
+                id: f.id,
+                cell,
+                cell_m: geometry.cell_center_m(cell.0, cell.1),
+                centroid_m: f.centroid_m,
+                distance_m: d,
+            });
+        }
+    }
+    out
+}
+
+/// The grid's traversability, except that the agent may always leave the disk it stands
+/// in: after a bump it can be closer to a wall than its inflation radius, and must still
+/// be able to plan out.
+struct PlanningMask<'a> {
+    grid: &'a OccupancyGrid,
+    source: (usize, usize),
+    escape_cells: usize,
+}
+
+impl<'a> PlanningMask<'a> {
+    fn new(grid: &'a OccupancyGrid, source: (usize, usize), radius_m: f32) -> Self {
+        Self {
+            grid,
+            source,
+            escape_cells: (radius_m / grid.cell_m()).ceil() as usize,
+        }
+    }
+}
+
+impl TraversableMask for PlanningMask<'_> {
+    fn geometry(&self) -> GridGeometry {
+        self.grid.geometry()
+    }
+
+    fn is_traversable(&self, ix: usize, iy: usize) -> bool {
+        if self.grid.traversable(ix, iy) {
+            return true;
+        }
+        let near = ix.abs_diff(self.source.0) <= self.escape_cells
+            && iy.abs_diff(self.source.1) <= self.escape_cells;
+        near && matches!(self.grid.get(ix, iy), Some(Cell::Free))
+    }
+
+    fn active_region(&self) -> CellRect {
+        let g = self.grid.geometry();
+        self.grid
+            .explored_bbox()
+            .map(|b| {
+                b.expanded(1, g.width_cells, g.height_cells)
+                    .including(self.source.0, self.source.1)
+            })
+            .unwrap_or(CellRect {
+                x0: self.source.0,
+                y0: self.source.1,
+                x1: self.source.0 + 1,
+                y1: self.source.1 + 1,
+            })
+    }
+}

@@ -1,0 +1,148 @@
+//! Which decision policy and reasoner a session runs.
+
+use serde::{Deserialize, Serialize};
+
+/// How the next frontier is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Policy {
+    /// Nearest frontier (classical frontier-based exploration).
+    Fbe,
+    /// A seeded random frontier, kept until reached: the paper's "w/o SG & RP" baseline.
+    RandomFrontier,
+    /// Scene-graph reasoning without re-perception.
+    SgnavNoRp,
+    /// Full SG-Nav: scene-graph reasoning and re-perception.
+    Sgnav,
+}
+
+/// Who answers commonsense questions for the policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Reasoner {
+    Embedded,
+    Llm,
+}
+
+/// Why an option value cannot be used.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum OptionError {
+    #[error("unknown {what} {value:?}; expected one of: {expected}")]
+    Unknown {
+        what: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+    #[error("{what} {value:?} is not available in this build yet; available now: {available}")]
+    NotAvailable {
+        what: &'static str,
+        value: String,
+        available: &'static str,
+    },
+}
+
+impl Policy {
+    pub const ALL: &'static str = "sgnav, sgnav-no-rp, random-frontier, fbe";
+    pub const AVAILABLE: &'static str = "fbe, random-frontier";
+
+    /// Parses a known policy name (whether or not this build can run it yet).
+    pub fn parse(s: &str) -> Result<Self, OptionError> {
+        match s.trim() {
+            "fbe" => Ok(Self::Fbe),
+            "random-frontier" => Ok(Self::RandomFrontier),
+            "sgnav-no-rp" => Ok(Self::SgnavNoRp),
+            "sgnav" => Ok(Self::Sgnav),
+            other => Err(OptionError::Unknown {
+                what: "policy",
+                value: other.to_string(),
+                expected: Self::ALL,
+            }),
+        }
+    }
+
+    /// Rejects the scene-graph policies until the graph and reasoning land, so that a run
+    /// asking for them never silently measures something else.
+    pub fn ensure_available(self) -> Result<Self, OptionError> {
+        match self {
+            Self::Fbe | Self::RandomFrontier => Ok(self),
+            Self::Sgnav | Self::SgnavNoRp => Err(OptionError::NotAvailable {
+                what: "policy",
+                value: self.as_str().to_string(),
+                available: Self::AVAILABLE,
+            }),
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Fbe => "fbe",
+            Self::RandomFrontier => "random-frontier",
+            Self::SgnavNoRp => "sgnav-no-rp",
+            Self::Sgnav => "sgnav",
+        }
+    }
+}
+
+impl Reasoner {
+    pub fn parse(s: &str) -> Result<Self, OptionError> {
+        match s.trim() {
+            "embedded" => Ok(Self::Embedded),
+            "llm" => Ok(Self::Llm),
+            other => Err(OptionError::Unknown {
+                what: "reasoner",
+                value: other.to_string(),
+                expected: "embedded, llm",
+            }),
+        }
+    }
+
+    /// The LLM pool is not part of this build yet.
+    pub fn ensure_available(self) -> Result<Self, OptionError> {
+        match self {
+            Self::Embedded => Ok(self),
+            Self::Llm => Err(OptionError::NotAvailable {
+                what: "reasoner",
+                value: "llm".to_string(),
+                available: "embedded",
+            }),
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Embedded => "embedded",
+            Self::Llm => "llm",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_and_availability() {
+        assert_eq!(Policy::parse("fbe"), Ok(Policy::Fbe));
+        assert_eq!(
+            Policy::parse(" random-frontier "),
+            Ok(Policy::RandomFrontier)
+        );
+        assert!(matches!(
+            Policy::parse("astar"),
+            Err(OptionError::Unknown { .. })
+        ));
+        assert!(Policy::Sgnav.ensure_available().is_err());
+        assert!(Policy::Fbe.ensure_available().is_ok());
+        assert!(Reasoner::Llm.ensure_available().is_err());
+        let msg = Policy::Sgnav
+            .ensure_available()
+            .err()
+            .map(|e| e.to_string());
+        assert_eq!(
+            msg.as_deref(),
+            Some(
+                "policy \"sgnav\" is not available in this build yet; available now: fbe, random-frontier"
+            )
+        );
+    }
+}

@@ -1,0 +1,291 @@
+//! One tokio task per session, owning all of that session's state; reached only through
+//! its bounded mailbox, so no lock guards the map or the planner.
+
+use super::error::SessionError;
+use super::spec::SessionSpec;
+use crate::graph::SceneGraph;
+use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
+use crate::navigation::{Decision, MapImage, Mode, Navigator};
+use crate::perception::Frame;
+use serde::Serialize;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+use tokio_util::sync::CancellationToken;
+
+/// Label that makes an actor panic when `session.fault_injection` is on: the only way
+/// tests can prove a panicking session leaves the others alone.
+pub const FAULT_INJECTION_PANIC_LABEL: &str = "__sgnav_fault_injection_panic__";
+/// Label that makes an actor hold its frame for [`FAULT_INJECTION_STALL_MS`] when
+/// `session.fault_injection` is on, so tests can fill a mailbox or race a shutdown.
+pub const FAULT_INJECTION_STALL_LABEL: &str = "__sgnav_fault_injection_stall__";
+pub const FAULT_INJECTION_STALL_MS: u64 = 400;
+
+pub(crate) enum Command {
+    Frame {
+        frame: Box<Frame>,
+        decode_ms: f64,
+        reply: oneshot::Sender<Result<Arc<Decision>, SessionError>>,
+    },
+    Map {
+        reply: oneshot::Sender<Result<MapImage, SessionError>>,
+    },
+    Graph {
+        reply: oneshot::Sender<Result<SceneGraph, SessionError>>,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionState {
+    Active,
+    Failed,
+    Closed,
+}
+
+impl SessionState {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Active => "active",
+            Self::Failed => "failed",
+            Self::Closed => "closed",
+        }
+    }
+}
+
+/// The public view of a session (`GET /v1/sessions/{id}`), republished after every frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionInfo {
+    pub session_id: String,
+    pub goal: String,
+    pub goal_label: String,
+    pub camera: super::spec::CameraSpec,
+    pub agent: super::spec::AgentSpec,
+    pub options: super::spec::OptionsSpec,
+    pub state: SessionState,
+    pub step: u64,
+    pub frames: u64,
+    pub mode: Mode,
+    pub last_seq: Option<u64>,
+    pub created_at_s: f64,
+    pub last_decision_at_s: Option<f64>,
+    pub error: Option<String>,
+}
+
+/// Pushed to `GET /v1/sessions/{id}/events` subscribers.
+#[derive(Debug, Clone)]
+pub enum SessionEvent {
+    Decision(Arc<Decision>),
+    Graph {
+        version: u64,
+        nodes: usize,
+        edges: usize,
+    },
+    Closed {
+        reason: &'static str,
+    },
+}
+
+pub(crate) struct Actor {
+    pub id: Arc<str>,
+    pub spec: Arc<SessionSpec>,
+    pub nav: Navigator,
+    pub metrics: Arc<Metrics>,
+    pub info: watch::Sender<SessionInfo>,
+    pub events: broadcast::Sender<SessionEvent>,
+    pub idle_timeout: Duration,
+    pub fault_injection: bool,
+    pub last: Option<(u64, Arc<Decision>)>,
+    pub failed: Option<String>,
+    pub graph_version: u64,
+}
+
+pub(crate) fn unix_now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic".to_string()
+    }
+}
+
+impl Actor {
+    /// Runs until deleted, idle, shut down, or every handle is dropped. Returns why it
+    /// ended so the registry can count it.
+    pub async fn run(
+        mut self,
+        mut rx: mpsc::Receiver<Command>,
+        cancel: CancellationToken,
+        shutdown: CancellationToken,
+    ) -> &'static str {
+        let mut deadline = tokio::time::Instant::now() + self.idle_timeout;
+        let reason = loop {
+            tokio::select! {
+                biased;
+                _ = cancel.cancelled() => break "deleted",
+                _ = shutdown.cancelled() => break "shutdown",
+                _ = tokio::time::sleep_until(deadline) => break "idle",
+                cmd = rx.recv() => match cmd {
+                    None => break "dropped",
+                    Some(cmd) => {
+                        deadline = tokio::time::Instant::now() + self.idle_timeout;
+                        self.handle(cmd);
+                    }
+                },
+            }
+        };
+        self.info.send_modify(|i| i.state = SessionState::Closed);
+        // Nobody listening is fine: the session is going away either way.
+        let _ = self.events.send(SessionEvent::Closed { reason });
+        reason
+    }
+
+    fn handle(&mut self, cmd: Command) {
+        match cmd {
+            Command::Frame {
+                frame,
+                decode_ms,
+                reply,
+            } => {
+                let result = self.on_frame(*frame, decode_ms);
+                // The client may have gone away; the decision is kept for a replay.
+                let _ = reply.send(result);
+            }
+            Command::Map { reply } => {
+                let result = match &self.failed {
+                    Some(reason) => Err(self.failed_error(reason)),
+                    None => Ok(self.nav.map_image()),
+                };
+                let _ = reply.send(result);
+            }
+            Command::Graph { reply } => {
+                let _ = reply.send(Ok(self.nav.graph(&self.id)));
+            }
+        }
+    }
+
+    fn failed_error(&self, reason: &str) -> SessionError {
+        SessionError::Failed {
+            id: self.id.to_string(),
+            reason: reason.to_string(),
+        }
+    }
+
+    fn on_frame(&mut self, frame: Frame, decode_ms: f64) -> Result<Arc<Decision>, SessionError> {
+        if let Some(reason) = &self.failed {
+            return Err(self.failed_error(reason));
+        }
+        if let Some((last_seq, last)) = &self.last {
+            if frame.seq == *last_seq {
+                self.metrics
+                    .frames
+                    .get_or_create(&OutcomeLabels {
+                        outcome: "replayed",
+                    })
+                    .inc();
+                return Ok(last.clone());
+            }
+            if frame.seq < *last_seq {
+                return Err(SessionError::StaleSequence {
+                    seq: frame.seq,
+                    last: *last_seq,
+                });
+            }
+        }
+        let started = Instant::now();
+        let inject = self.fault_injection
+            && frame
+                .detections
+                .iter()
+                .any(|d| d.label == FAULT_INJECTION_PANIC_LABEL);
+        if self.fault_injection
+            && frame
+                .detections
+                .iter()
+                .any(|d| d.label == FAULT_INJECTION_STALL_LABEL)
+        {
+            std::thread::sleep(Duration::from_millis(FAULT_INJECTION_STALL_MS));
+        }
+        let nav = &mut self.nav;
+        let outcome = catch_unwind(AssertUnwindSafe(|| {
+            if inject {
+                std::panic::panic_any("fault injection: actor panic requested by the frame");
+            }
+            nav.step(&frame)
+        }));
+        let mut decision = match outcome {
+            Ok(d) => d,
+            Err(payload) => {
+                let reason = format!(
+                    "internal error while processing seq {}: {}",
+                    frame.seq,
+                    panic_message(payload.as_ref())
+                );
+                tracing::error!(session_id = %self.id, %reason, "session actor panicked");
+                self.metrics.actor_panics.inc();
+                self.metrics
+                    .frames
+                    .get_or_create(&OutcomeLabels { outcome: "failed" })
+                    .inc();
+                self.failed = Some(reason.clone());
+                self.info.send_modify(|i| {
+                    i.state = SessionState::Failed;
+                    i.error = Some(reason.clone());
+                });
+                return Err(self.failed_error(&reason));
+            }
+        };
+        decision.timings_ms.decode = decode_ms;
+        decision.timings_ms.total = decode_ms + started.elapsed().as_secs_f64() * 1000.0;
+        self.metrics.observe_stage("map", decision.timings_ms.map);
+        self.metrics.observe_stage("plan", decision.timings_ms.plan);
+        self.metrics
+            .observe_stage("total", decision.timings_ms.total);
+        self.metrics
+            .frames
+            .get_or_create(&OutcomeLabels {
+                outcome: "accepted",
+            })
+            .inc();
+        self.metrics
+            .decisions
+            .get_or_create(&DecisionLabels {
+                action: decision.action.as_str(),
+                mode: decision.mode.as_str(),
+                policy: self.spec.options.policy.as_str(),
+            })
+            .inc();
+        let decision = Arc::new(decision);
+        self.last = Some((decision.seq, decision.clone()));
+        let now = unix_now_s();
+        let (step, mode, seq) = (decision.step, decision.mode, decision.seq);
+        self.info.send_modify(|i| {
+            i.step = step;
+            i.frames += 1;
+            i.mode = mode;
+            i.last_seq = Some(seq);
+            i.last_decision_at_s = Some(now);
+        });
+        let _ = self.events.send(SessionEvent::Decision(decision.clone()));
+        let version = self.nav.graph_version();
+        if version != self.graph_version {
+            self.graph_version = version;
+            let (nodes, edges) = self.nav.graph_size();
+            let _ = self.events.send(SessionEvent::Graph {
+                version,
+                nodes,
+                edges,
+            });
+        }
+        Ok(decision)
+    }
+}

@@ -1,0 +1,19 @@
+//! What can go wrong between the API and a session actor.
+
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum SessionError {
+    #[error("session {0} does not exist")]
+    NotFound(String),
+    #[error("session {id} is busy: {capacity} frames already queued")]
+    Busy { id: String, capacity: usize },
+    #[error("frame seq {seq} is older than the last accepted seq {last}")]
+    StaleSequence { seq: u64, last: u64 },
+    #[error("session {id} failed and accepts no more frames: {reason}")]
+    Failed { id: String, reason: String },
+    #[error("session limit of {0} reached")]
+    TooManySessions(usize),
+    #[error("the server is shutting down")]
+    Draining,
+    #[error("session {0} closed while the request was in flight")]
+    Closed(String),
+}

@@ -1,0 +1,14 @@
+//! Session actors and the registry that routes to them.
+
+mod actor;
+mod error;
+mod registry;
+pub mod spec;
+
+pub use actor::{
+    FAULT_INJECTION_PANIC_LABEL, FAULT_INJECTION_STALL_LABEL, FAULT_INJECTION_STALL_MS,
+    SessionEvent, SessionInfo, SessionState,
+};
+pub use error::SessionError;
+pub use registry::{CreateError, FrameError, Registry, SessionHandle};
+pub use spec::{CreateSessionRequest, SessionSpec, SpecError};

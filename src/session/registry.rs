@@ -1,0 +1,311 @@
+//! The session registry: creates actors, routes requests to them by id, and decodes
+//! frames before they reach an actor so a bad frame never costs a session its turn.
+
+use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix_now_s};
+use super::error::SessionError;
+use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
+use crate::config::Config;
+use crate::graph::SceneGraph;
+use crate::metrics::{Metrics, OutcomeLabels};
+use crate::navigation::{Decision, MapImage, Mode, Navigator};
+use crate::perception::{self, Limits, PerceptionError, RawFrame};
+use dashmap::DashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+/// Cheap to clone; what API handlers hold while they talk to one session.
+#[derive(Clone)]
+pub struct SessionHandle {
+    pub id: Arc<str>,
+    pub spec: Arc<SessionSpec>,
+    tx: mpsc::Sender<Command>,
+    info: watch::Receiver<SessionInfo>,
+    events: broadcast::Sender<SessionEvent>,
+    cancel: CancellationToken,
+}
+
+impl SessionHandle {
+    pub fn info(&self) -> SessionInfo {
+        self.info.borrow().clone()
+    }
+
+    pub fn subscribe(&self) -> broadcast::Receiver<SessionEvent> {
+        self.events.subscribe()
+    }
+
+    /// Resolves when the session's actor has ended for any reason.
+    pub async fn closed(&self) {
+        self.tx.closed().await
+    }
+}
+
+/// Why a frame was not turned into a decision.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    #[error(transparent)]
+    Input(#[from] PerceptionError),
+    #[error(transparent)]
+    Session(#[from] SessionError),
+}
+
+/// Why a session was not created.
+#[derive(Debug, thiserror::Error)]
+pub enum CreateError {
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    #[error(transparent)]
+    Session(#[from] SessionError),
+}
+
+pub struct Registry {
+    sessions: DashMap<Arc<str>, SessionHandle>,
+    cfg: Arc<Config>,
+    metrics: Arc<Metrics>,
+    limits: Limits,
+    draining: AtomicBool,
+    /// Ends SSE and gRPC streams when draining starts.
+    streams: CancellationToken,
+    /// Stops the actors once the API has drained.
+    shutdown: CancellationToken,
+    tasks: TaskTracker,
+}
+
+impl Registry {
+    pub fn new(cfg: Arc<Config>, metrics: Arc<Metrics>) -> Arc<Self> {
+        let limits = Limits {
+            max_detections: cfg.perception.max_detections,
+            max_label_len: cfg.perception.max_label_len,
+            min_detection_score: 0.0,
+            max_image_pixels: cfg.perception.max_image_pixels,
+        };
+        Arc::new(Self {
+            sessions: DashMap::new(),
+            cfg,
+            metrics,
+            limits,
+            draining: AtomicBool::new(false),
+            streams: CancellationToken::new(),
+            shutdown: CancellationToken::new(),
+            tasks: TaskTracker::new(),
+        })
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    pub fn metrics(&self) -> &Arc<Metrics> {
+        &self.metrics
+    }
+
+    pub fn is_draining(&self) -> bool {
+        self.draining.load(Ordering::SeqCst)
+    }
+
+    /// New sessions and frames are refused with 503 from now on; in-flight work finishes.
+    pub fn begin_drain(&self) {
+        self.draining.store(true, Ordering::SeqCst);
+        self.streams.cancel();
+    }
+
+    /// Cancelled when draining starts; long-lived streams end on it.
+    pub fn streams_token(&self) -> CancellationToken {
+        self.streams.clone()
+    }
+
+    /// Stops every actor and waits for them, after the API has drained.
+    pub async fn close_all(&self, grace: Duration) {
+        self.begin_drain();
+        self.shutdown.cancel();
+        self.tasks.close();
+        if tokio::time::timeout(grace, self.tasks.wait())
+            .await
+            .is_err()
+        {
+            tracing::warn!("some session actors did not stop within the grace period");
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.sessions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.sessions.is_empty()
+    }
+
+    pub fn create(
+        self: &Arc<Self>,
+        req: &CreateSessionRequest,
+    ) -> Result<SessionInfo, CreateError> {
+        if self.is_draining() {
+            return Err(SessionError::Draining.into());
+        }
+        if self.sessions.len() >= self.cfg.session.max_sessions {
+            return Err(SessionError::TooManySessions(self.cfg.session.max_sessions).into());
+        }
+        let spec = Arc::new(SessionSpec::resolve(req, &self.cfg)?);
+        let id: Arc<str> = Arc::from(uuid::Uuid::new_v4().simple().to_string());
+        let params = spec.nav_params(&self.cfg);
+        let info = SessionInfo {
+            session_id: id.to_string(),
+            goal: spec.goal.clone(),
+            goal_label: spec.goal_label.clone(),
+            camera: spec.camera,
+            agent: spec.agent,
+            options: spec.options.clone(),
+            state: SessionState::Active,
+            step: 0,
+            frames: 0,
+            mode: Mode::LookAround,
+            last_seq: None,
+            created_at_s: unix_now_s(),
+            last_decision_at_s: None,
+            error: None,
+        };
+        let (tx, rx) = mpsc::channel(self.cfg.session.mailbox_capacity);
+        let (info_tx, info_rx) = watch::channel(info.clone());
+        let (events, _) = broadcast::channel(64);
+        let cancel = CancellationToken::new();
+        let actor = Actor {
+            id: id.clone(),
+            spec: spec.clone(),
+            nav: Navigator::new(params),
+            metrics: self.metrics.clone(),
+            info: info_tx,
+            events: events.clone(),
+            idle_timeout: Duration::from_secs_f64(self.cfg.session.idle_timeout_s),
+            fault_injection: self.cfg.session.fault_injection,
+            last: None,
+            failed: None,
+            graph_version: 0,
+        };
+        let handle = SessionHandle {
+            id: id.clone(),
+            spec,
+            tx,
+            info: info_rx,
+            events,
+            cancel: cancel.clone(),
+        };
+        self.sessions.insert(id.clone(), handle);
+        self.metrics.sessions_created.inc();
+        self.metrics.active_sessions.inc();
+        let registry = Arc::downgrade(self);
+        let shutdown = self.shutdown.clone();
+        let metrics = self.metrics.clone();
+        self.tasks.spawn(async move {
+            let reason = actor.run(rx, cancel, shutdown).await;
+            if let Some(registry) = registry.upgrade() {
+                registry.sessions.remove(&id);
+            }
+            metrics.active_sessions.dec();
+            metrics
+                .sessions_closed
+                .get_or_create(&OutcomeLabels { outcome: reason })
+                .inc();
+            tracing::info!(session_id = %id, reason, "session closed");
+        });
+        tracing::info!(session_id = %info.session_id, goal = %info.goal, "session created");
+        Ok(info)
+    }
+
+    pub fn get(&self, id: &str) -> Result<SessionHandle, SessionError> {
+        self.sessions
+            .get(id)
+            .map(|h| h.value().clone())
+            .ok_or_else(|| SessionError::NotFound(id.to_string()))
+    }
+
+    /// Sessions ordered by creation time, so listings are stable.
+    pub fn list(&self) -> Vec<SessionInfo> {
+        let mut all: Vec<SessionInfo> = self.sessions.iter().map(|h| h.value().info()).collect();
+        all.sort_by(|a, b| {
+            a.created_at_s
+                .total_cmp(&b.created_at_s)
+                .then(a.session_id.cmp(&b.session_id))
+        });
+        all
+    }
+
+    pub fn delete(&self, id: &str) -> Result<(), SessionError> {
+        let (_, handle) = self
+            .sessions
+            .remove(id)
+            .ok_or_else(|| SessionError::NotFound(id.to_string()))?;
+        handle.cancel.cancel();
+        Ok(())
+    }
+
+    /// Validates and decodes `raw` against the session's camera, then queues it. A full
+    /// mailbox is refused at once (429) rather than making the robot wait unboundedly.
+    pub async fn submit_frame(
+        &self,
+        id: &str,
+        raw: &RawFrame,
+    ) -> Result<Arc<Decision>, FrameError> {
+        if self.is_draining() {
+            return Err(SessionError::Draining.into());
+        }
+        let handle = self.get(id)?;
+        {
+            let info = handle.info.borrow();
+            if let Some(last) = info.last_seq
+                && raw.seq < last
+            {
+                return Err(SessionError::StaleSequence { seq: raw.seq, last }.into());
+            }
+        }
+        let started = Instant::now();
+        let frame = perception::decode_frame(raw, &handle.spec.intrinsics(), &self.limits)?;
+        let decode_ms = started.elapsed().as_secs_f64() * 1000.0;
+        self.metrics.observe_stage("decode", decode_ms);
+        let (reply, answer) = oneshot::channel();
+        let cmd = Command::Frame {
+            frame: Box::new(frame),
+            decode_ms,
+            reply,
+        };
+        handle.tx.try_send(cmd).map_err(|e| match e {
+            mpsc::error::TrySendError::Full(_) => SessionError::Busy {
+                id: id.to_string(),
+                capacity: self.cfg.session.mailbox_capacity,
+            },
+            mpsc::error::TrySendError::Closed(_) => SessionError::Closed(id.to_string()),
+        })?;
+        let decision = answer
+            .await
+            .map_err(|_| SessionError::Closed(id.to_string()))??;
+        Ok(decision)
+    }
+
+    pub async fn map_image(&self, id: &str) -> Result<MapImage, SessionError> {
+        let handle = self.get(id)?;
+        let (reply, answer) = oneshot::channel();
+        handle
+            .tx
+            .send(Command::Map { reply })
+            .await
+            .map_err(|_| SessionError::Closed(id.to_string()))?;
+        answer
+            .await
+            .map_err(|_| SessionError::Closed(id.to_string()))?
+    }
+
+    pub async fn graph(&self, id: &str) -> Result<SceneGraph, SessionError> {
+        let handle = self.get(id)?;
+        let (reply, answer) = oneshot::channel();
+        handle
+            .tx
+            .send(Command::Graph { reply })
+            .await
+            .map_err(|_| SessionError::Closed(id.to_string()))?;
+        answer
+            .await
+            .map_err(|_| SessionError::Closed(id.to_string()))?
+    }
+}
