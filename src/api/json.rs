@@ -62,7 +62,8 @@ fn from_slice<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
-        let field = if path.is_empty() || path == "." {
+        // A syntax error has no meaningful field path.
+        let field = if path.is_empty() || path == "." || inner.is_syntax() || inner.is_eof() {
             None
         } else {
             Some(path)

@@ -64,6 +64,12 @@ pub fn room_depth(k: &Intrinsics, pose: &Pose, half_side_m: f32, wall_height_m: 
 /// open frontiers to the north and east. The origin itself is kept clear for the planner's
 /// source.
 pub fn explored_grid(explored_side_m: f32, seed: u64) -> Result<OccupancyGrid, MappingError> {
+    // An empty range would make the random box placement below panic.
+    if !(explored_side_m.is_finite() && explored_side_m >= 1.0) {
+        return Err(MappingError::InvalidParam(
+            "explored_side_m must be at least 1 m",
+        ));
+    }
     let mut grid = OccupancyGrid::new(GridSpec::default(), [0.0, 0.0])?;
     let half = explored_side_m / 2.0;
     let (Some((x0, y0)), Some((x1, y1))) = (
@@ -138,5 +144,7 @@ mod tests {
         let (ix, iy) = grid.world_to_cell([0.0, 0.0]).unwrap();
         assert!(grid.traversable(ix, iy));
         assert!(explored_grid(100.0, 7).is_err());
+        assert!(explored_grid(0.0, 7).is_err());
+        assert!(explored_grid(f32::NAN, 7).is_err());
     }
 }

@@ -5,15 +5,18 @@
 //! off-axis distances by up to 8 %, which biases frontier choice and makes steepest-descent
 //! paths hug the grid axes.
 //!
+//! Plain first-order FMM is itself up to 20 % off along diagonals near the source, so each
+//! update takes the better of the axis-aligned and the 45-degree-rotated stencil, and cells in
+//! direct view within a few cells of the source start from their exact distance. Together
+//! they keep the error within about 2 % beyond ten cells.
+//!
 //! Work is restricted to the mask's active region (for the occupancy grid, the explored bounding
 //! box): cells outside it are blocked anyway, and the region is usually a small part of the
 //! grid. Buffers live in [`FmmWorkspace`] so repeated planning does not reallocate.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 use super::MappingError;
 use super::grid::{CellRect, GridGeometry, OccupancyGrid};
+use super::narrow_band::NarrowBand;
 use super::ray2d::walk_cells;
 
 /// What a planner needs to know about where the robot may go.
@@ -21,6 +24,11 @@ pub trait TraversableMask {
     fn geometry(&self) -> GridGeometry;
     /// `false` outside the grid.
     fn is_traversable(&self, ix: usize, iy: usize) -> bool;
+    /// Traversability of cells `x0..x1` of row `iy`; masks that store rows contiguously
+    /// override this, because the solver reads the whole region once per call.
+    fn traversable_row(&self, iy: usize, x0: usize, x1: usize) -> impl Iterator<Item = bool> {
+        (x0..x1).map(move |ix| self.is_traversable(ix, iy))
+    }
     /// Cells outside this rectangle are treated as blocked, so planners can skip them.
     fn active_region(&self) -> CellRect {
         self.geometry().full_rect()
@@ -34,6 +42,10 @@ impl TraversableMask for OccupancyGrid {
 
     fn is_traversable(&self, ix: usize, iy: usize) -> bool {
         self.traversable(ix, iy)
+    }
+
+    fn traversable_row(&self, iy: usize, x0: usize, x1: usize) -> impl Iterator<Item = bool> {
+        self.traversable_run(iy, x0, x1)
     }
 
     /// Unknown cells are never traversable, so nothing outside the explored box can be reached.
@@ -112,8 +124,8 @@ impl TraversableMask for BoolMask<'_> {
 /// Radius of exact initialisation around the source.
 const SEED_RADIUS_CELLS: usize = 5;
 
+/// Traversable, not yet accepted (it may be in the narrow band).
 const FAR: u8 = 0;
-const TRIAL: u8 = 1;
 const KNOWN: u8 = 2;
 const BLOCKED: u8 = 3;
 
@@ -126,7 +138,8 @@ pub struct DistanceField {
     /// Row length of the local buffers: the region plus a one-cell blocked border, which lets
     /// the solver visit neighbours without edge cases.
     stride: usize,
-    /// Only meaningful where `state` is `KNOWN`.
+    /// Accepted distances; infinity everywhere else, so the stencils read one array only
+    /// (trial values live in the narrow band).
     t_m: Vec<f32>,
     state: Vec<u8>,
 }
@@ -203,10 +216,7 @@ impl DistanceField {
 
     #[inline]
     fn known_t(&self, i: usize) -> f32 {
-        match (self.state.get(i), self.t_m.get(i)) {
-            (Some(&KNOWN), Some(&t)) => t,
-            _ => f32::INFINITY,
-        }
+        self.t_m.get(i).copied().unwrap_or(f32::INFINITY)
     }
 
     #[inline]
@@ -218,29 +228,41 @@ impl DistanceField {
     /// (`o1`, `o2`) are both blocked: the front must not leak through a diagonal wall.
     #[inline]
     fn diagonal_t(&self, d: usize, o1: usize, o2: usize) -> f32 {
-        if self.is_blocked(o1) && self.is_blocked(o2) {
+        let t = self.known_t(d);
+        // The blocked test is only worth its two loads when the neighbour is known.
+        if t.is_finite() && self.is_blocked(o1) && self.is_blocked(o2) {
             f32::INFINITY
         } else {
-            self.known_t(d)
+            t
         }
     }
 
     /// Arrival time at local cell `j` from its known neighbours: the better of the axis-aligned
     /// stencil and the 45-degree-rotated one. The rotated stencil makes diagonal directions as
     /// exact as axis-aligned ones, which first-order FMM alone gets up to 20 % wrong.
+    /// Returns infinity without solving when no stencil can beat `current` (the cell's value
+    /// in the band): each stencil's result is at least its smaller input plus
+    /// spacing / sqrt 2, and the square roots are the solver's most expensive part.
     #[inline]
-    fn solve_at(&self, j: usize, h: f32) -> f32 {
+    fn solve_at(&self, j: usize, h: f32, current: f32) -> f32 {
         let s = self.stride;
         let (w, e, n, so) = (j.wrapping_sub(1), j + 1, j + s, j.wrapping_sub(s));
         let (ne, sw) = (j + s + 1, j.wrapping_sub(s + 1));
         let (se, nw) = (j.wrapping_sub(s).wrapping_add(1), (j + s).wrapping_sub(1));
-        let a = self.known_t(w).min(self.known_t(e));
-        let b = self.known_t(n).min(self.known_t(so));
+        let a = min_f32(self.known_t(w), self.known_t(e));
+        let b = min_f32(self.known_t(n), self.known_t(so));
+        let d1 = min_f32(self.diagonal_t(ne, e, n), self.diagonal_t(sw, w, so));
+        let d2 = min_f32(self.diagonal_t(se, e, so), self.diagonal_t(nw, w, n));
+        let bound = min_f32(
+            min_f32(a, b) + h * std::f32::consts::FRAC_1_SQRT_2,
+            min_f32(d1, d2) + h,
+        );
+        if bound >= current {
+            return f32::INFINITY;
+        }
         let axis = upwind(a, b, h);
-        let d1 = self.diagonal_t(ne, e, n).min(self.diagonal_t(sw, w, so));
-        let d2 = self.diagonal_t(se, e, so).min(self.diagonal_t(nw, w, n));
         let diag = upwind(d1, d2, h * std::f32::consts::SQRT_2);
-        axis.min(diag)
+        min_f32(axis, diag)
     }
 }
 
@@ -248,9 +270,7 @@ impl DistanceField {
 #[derive(Debug, Clone)]
 pub struct FmmWorkspace {
     field: DistanceField,
-    /// Min-heap of `(distance bits << 32) | local index`; non-negative finite `f32` bits sort
-    /// like the values, so comparing plain integers is both correct and fast.
-    heap: BinaryHeap<Reverse<u64>>,
+    band: NarrowBand,
 }
 
 impl Default for FmmWorkspace {
@@ -263,7 +283,7 @@ impl FmmWorkspace {
     pub fn new() -> Self {
         Self {
             field: DistanceField::empty(),
-            heap: BinaryHeap::new(),
+            band: NarrowBand::default(),
         }
     }
 
@@ -298,12 +318,7 @@ impl FmmWorkspace {
         let Some(src) = self.field.local_index(sx, sy) else {
             return Err(MappingError::CellOutOfRange { ix: sx, iy: sy });
         };
-        let f = &mut self.field;
-        if let (Some(t), Some(s)) = (f.t_m.get_mut(src), f.state.get_mut(src)) {
-            *t = 0.0;
-            *s = TRIAL;
-        }
-        self.heap.push(Reverse(heap_key(0.0, src)));
+        self.band.push_or_decrease(src, 0.0);
         self.seed_near_source(source_cell);
         self.march(max_m);
         Ok(&self.field)
@@ -334,13 +349,16 @@ impl FmmWorkspace {
             let Some(row) = f.state.get_mut(start..start + w) else {
                 continue;
             };
-            for (s, ix) in row.iter_mut().zip(region.x0..region.x1) {
-                if mask.is_traversable(ix, iy) {
+            for (s, open) in row
+                .iter_mut()
+                .zip(mask.traversable_row(iy, region.x0, region.x1))
+            {
+                if open {
                     *s = FAR;
                 }
             }
         }
-        self.heap.clear();
+        self.band.reset(n);
     }
 
     /// Seeds cells in direct view of the source, within a few cells, with their exact
@@ -380,59 +398,43 @@ impl FmmWorkspace {
                 if !visible {
                     continue;
                 }
-                let t_exact = (d2 as f32).sqrt() * h;
-                if let (Some(t), Some(st)) = (f.t_m.get_mut(j), f.state.get_mut(j)) {
-                    *t = t_exact;
-                    *st = TRIAL;
-                    self.heap.push(Reverse(heap_key(t_exact, j)));
-                }
+                self.band.push_or_decrease(j, (d2 as f32).sqrt() * h);
             }
         }
     }
 
+    /// Accepts cells in order of distance. An accepted cell re-solves only its four
+    /// orthogonal neighbours, although the solve reads all eight: a diagonal neighbour is
+    /// re-solved anyway when either orthogonal cell between them is accepted later, and when
+    /// both were accepted earlier their axis stencil already gives it at most the later cell's
+    /// value plus one cell, which the diagonal stencil through that cell can rarely beat. This
+    /// halves the solves; the accuracy tests below are unchanged by it.
     fn march(&mut self, max_m: f32) {
         let f = &mut self.field;
         let h = f.geometry.cell_m;
         let s = f.stride as isize;
-        let offsets = [-1, 1, -s, s, -s - 1, -s + 1, s - 1, s + 1];
-        let mut pops = 0usize;
-        let mut pushes = 0usize;
-        let mut maxh = 0usize;
-        while let Some(Reverse(key)) = self.heap.pop() {
-            pops += 1;
-            maxh = maxh.max(self.heap.len());
-            let i = (key & 0xFFFF_FFFF) as usize;
-            let t_pop = f32::from_bits((key >> 32) as u32);
-            match (f.state.get(i), f.t_m.get(i)) {
-                // Lazy deletion: a cell is pushed again whenever its value improves.
-                (Some(&TRIAL), Some(&t)) if t_pop <= t => {}
-                _ => continue,
-            }
-            if t_pop > max_m {
+        let offsets = [-1, 1, -s, s];
+        while let Some((i, t_i)) = self.band.pop() {
+            if t_i > max_m {
                 break;
             }
-            if let Some(st) = f.state.get_mut(i) {
+            if let (Some(st), Some(t)) = (f.state.get_mut(i), f.t_m.get_mut(i)) {
                 *st = KNOWN;
+                *t = t_i;
             }
             for off in offsets {
                 // Popped cells are interior, so neighbours stay inside the padded buffer.
                 let j = i.wrapping_add_signed(off);
-                match f.state.get(j) {
-                    Some(&FAR) | Some(&TRIAL) => {}
-                    _ => continue,
+                if f.state.get(j) != Some(&FAR) {
+                    continue;
                 }
-                let t_new = f.solve_at(j, h);
-                if let (Some(t), Some(st)) = (f.t_m.get_mut(j), f.state.get_mut(j))
-                    && t_new < *t
-                {
-                    *t = t_new;
-                    *st = TRIAL;
-                    self.heap.push(Reverse(heap_key(t_new, j)));
-                    pushes += 1;
+                let current = self.band.value(j).unwrap_or(f32::INFINITY);
+                let t_new = f.solve_at(j, h, current);
+                if t_new.is_finite() {
+                    self.band.push_or_decrease(j, t_new);
                 }
             }
         }
-        eprintln!("pops {pops} pushes {pushes} maxheap {maxh}");
     }
 }
 
@@ -457,31 +459,39 @@ fn solve_region(active: CellRect, geometry: GridGeometry, (sx, sy): (usize, usiz
     }
 }
 
-#[inline]
-fn heap_key(t_m: f32, index: usize) -> u64 {
-    (u64::from(t_m.to_bits()) << 32) | (index as u64 & 0xFFFF_FFFF)
-}
-
 /// First-order upwind solution of `|grad T| = 1` from the best known neighbour per axis,
-/// `h` being the neighbour spacing.
+/// `h` being the neighbour spacing. Written without branches: whether the two-sided update
+/// applies is data-dependent and mispredicted often enough to dominate the solver.
 #[inline]
 fn upwind(a: f32, b: f32, h: f32) -> f32 {
-    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    let lo = min_f32(a, b);
+    let hi = if a < b { b } else { a };
     let d = hi - lo;
-    // One-sided update when only one axis has a known neighbour or the other is too far
-    // behind to be upwind (also covers hi = infinity).
-    if d.is_nan() || d >= h {
-        return lo + h;
-    }
-    0.5 * (lo + hi + (2.0 * h * h - d * d).sqrt())
+    // With hi infinite, d is infinite (or NaN when both are), the comparison below fails and
+    // the one-sided value is chosen; the clamp only keeps the unused branch finite.
+    let two_sided = 0.5 * (lo + hi + (2.0 * h * h - d * d).max(0.0).sqrt());
+    let one_sided = lo + h;
+    if d < h { two_sided } else { one_sided }
+}
+
+/// `f32::min` without its NaN handling: distances here are never NaN.
+#[inline]
+fn min_f32(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::mapping::grid::{Cell, GridSpec};
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
 
-    pub(crate) fn open_mask(n: usize) -> Vec<bool> {
+    fn heap_key(t: f32, index: usize) -> u64 {
+        (u64::from(t.to_bits()) << 32) | index as u64
+    }
+
+    fn open_mask(n: usize) -> Vec<bool> {
         vec![true; n * n]
     }
 

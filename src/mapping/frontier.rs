@@ -78,7 +78,6 @@ pub fn find_frontiers(grid: &OccupancyGrid, min_cluster_cells: usize) -> Vec<Fro
             .collect();
         out.push(build_frontier(grid, out.len() as u32, cells));
     }
-    marks.clear();
     out
 }
 

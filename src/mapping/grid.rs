@@ -287,6 +287,19 @@ impl OccupancyGrid {
         self.cells.get(i) == Some(&(Cell::Free as u8)) && self.obstacle_near.get(i) == Some(&0)
     }
 
+    /// [`OccupancyGrid::traversable`] for cells `x0..x1` of row `iy`, read as two slices;
+    /// empty when the run leaves the grid.
+    pub fn traversable_run(&self, iy: usize, x0: usize, x1: usize) -> impl Iterator<Item = bool> {
+        let n = self.spec.size_cells;
+        let run = (iy < n && x0 <= x1 && x1 <= n).then(|| iy * n + x0..iy * n + x1);
+        let cells = run.clone().and_then(|r| self.cells.get(r)).unwrap_or(&[]);
+        let near = run.and_then(|r| self.obstacle_near.get(r)).unwrap_or(&[]);
+        cells
+            .iter()
+            .zip(near)
+            .map(|(&c, &k)| c == Cell::Free as u8 && k == 0)
+    }
+
     /// Raw setter, obstacles included; returns whether the cell changed. Mapping code should
     /// prefer [`OccupancyGrid::mark_free_if_unknown`] and [`OccupancyGrid::mark_obstacle`],
     /// which keep obstacles sticky.
@@ -513,6 +526,10 @@ mod tests {
         // 0.18 m radius = 3.6 cells: 3 cells away is blocked, 4 is not.
         assert!(!g.traversable(403, 400));
         assert!(g.traversable(404, 400));
+        let run: Vec<bool> = g.traversable_run(400, 395, 406).collect();
+        let single: Vec<bool> = (395..406).map(|ix| g.traversable(ix, 400)).collect();
+        assert_eq!(run, single);
+        assert_eq!(g.traversable_run(400, 795, 801).count(), 0);
         assert!(!g.traversable(402, 402));
         assert!(g.traversable(403, 403));
         // The robot standing there clears the obstacle and its inflation.

@@ -10,20 +10,24 @@ pub mod fmm;
 pub mod frontier;
 pub mod grid;
 pub mod integrate;
+mod narrow_band;
 pub mod path;
 mod ray2d;
 
 pub use controller::{
-    Action, ControllerParams, StuckDetector, StuckParams, StuckReport, look_around_actions,
-    next_action,
+    Action, ControllerParams, PlanarPose, StuckDetector, StuckParams, StuckReport,
+    look_around_actions, next_action,
 };
 pub use fmm::{BoolMask, DistanceField, FmmWorkspace, TraversableMask};
 pub use frontier::{Frontier, find_frontiers};
-pub use grid::{Cell, CellRect, GridGeometry, GridSpec, OccupancyGrid};
+pub use grid::{Cell, CellRect, DEFAULT_INFLATION_RADIUS_M, GridGeometry, GridSpec, OccupancyGrid};
 pub use integrate::{
     DepthView, IntegrateParams, IntegrateStats, Integrator, RayCache, integrate_depth,
 };
-pub use path::{DEFAULT_WAYPOINT_SPACING_M, extract_path, plan_path, resample_path, simplify_path};
+pub use path::{
+    DEFAULT_WAYPOINT_SPACING_M, extract_path, plan_path, resample_path, segment_is_clear,
+    simplify_path,
+};
 
 /// Errors of the mapping module; every variant is a caller mistake that we refuse instead of
 /// silently producing a wrong map.

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Installs what the tests need (skipping what is already there) and runs every test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "cargo is required (Rust 1.88 or newer)" >&2
+  exit 1
+fi
+
+cargo test --locked --all-targets
