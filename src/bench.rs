@@ -321,6 +321,7 @@ struct LoadStats {
     ok: u64,
     busy: u64,
     busy_without_retry_after: u64,
+    conflicts: u64,
     other: u64,
 }
 
@@ -427,13 +428,17 @@ async fn load_bench(args: &BenchArgs) -> anyhow::Result<()> {
         total.other
     );
 
-    // Above capacity: each of 5 sessions receives a burst of 3x its mailbox at once.
+    // Above capacity: every session receives a burst of 3x its mailbox at once, seqs in
+    // order but racing; 409 is the correct answer for a frame overtaken by a later one.
     let capacity = cfg.session.mailbox_capacity;
     let burst = capacity * 3;
-    println!("== overload: 5 sessions, bursts of {burst} concurrent frames (mailbox {capacity})");
+    println!(
+        "== overload: {} sessions at once, bursts of {burst} concurrent frames each (mailbox {capacity})",
+        ids.len()
+    );
     let mut over = LoadStats::default();
-    for (n, id) in ids.iter().take(5).enumerate() {
-        let mut futs = Vec::new();
+    let mut futs = Vec::new();
+    for (n, id) in ids.iter().enumerate() {
         for j in 0..burst {
             let seq = 1_000_000 + (n * burst + j) as u64;
             let tail = &body_tail[j % body_tail.len()];
@@ -446,24 +451,23 @@ async fn load_bench(args: &BenchArgs) -> anyhow::Result<()> {
                     .send(),
             );
         }
-        for r in futures::future::join_all(futs).await {
-            match r {
-                Ok(r) if r.status().is_success() => over.ok += 1,
-                Ok(r) if r.status().as_u16() == 429 => {
-                    over.busy += 1;
-                    if r.headers().get("retry-after").is_none() {
-                        over.busy_without_retry_after += 1;
-                    }
+    }
+    for r in futures::future::join_all(futs).await {
+        match r {
+            Ok(r) if r.status().is_success() => over.ok += 1,
+            Ok(r) if r.status().as_u16() == 429 => {
+                over.busy += 1;
+                if r.headers().get("retry-after").is_none() {
+                    over.busy_without_retry_after += 1;
                 }
-                // A later seq overtaking an earlier one in the burst is a correct 409.
-                Ok(r) if r.status().as_u16() == 409 => over.ok += 0,
-                _ => over.other += 1,
             }
+            Ok(r) if r.status().as_u16() == 409 => over.conflicts += 1,
+            _ => over.other += 1,
         }
     }
     println!(
-        "accepted {}, 429 {} ({} without Retry-After), other errors {}",
-        over.ok, over.busy, over.busy_without_retry_after, over.other
+        "accepted {}, 429 {} ({} without Retry-After), 409 overtaken {}, other errors {}",
+        over.ok, over.busy, over.busy_without_retry_after, over.conflicts, over.other
     );
     let _ = stop_tx.send(());
     server.await??;

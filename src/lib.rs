@@ -14,4 +14,5 @@ pub mod metrics;
 pub mod navigation;
 pub mod perception;
 pub mod session;
+pub mod sim;
 pub mod telemetry;

@@ -1,0 +1,295 @@
+//! The simulator's robot side of the public API, over HTTP or gRPC. It uses nothing but
+//! the documented contract, exactly as a robot would.
+
+use crate::api::pb;
+use crate::api::pb::navigator_client::NavigatorClient;
+use crate::navigation::Decision;
+use base64::Engine;
+use serde_json::json;
+use tokio::sync::mpsc;
+use tonic::transport::Channel;
+
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Transport {
+    Http,
+    Grpc,
+}
+
+/// One detection as the simulator's detector reports it.
+#[derive(Debug, Clone)]
+pub struct DetectionPayload {
+    pub label: String,
+    pub score: f64,
+    pub bbox: [f64; 4],
+    pub rle_counts: Vec<u32>,
+}
+
+/// One frame, already rendered.
+#[derive(Debug, Clone)]
+pub struct FramePayload {
+    pub seq: u64,
+    pub position: [f64; 3],
+    pub orientation_xyzw: [f64; 4],
+    pub width: u32,
+    pub height: u32,
+    /// Raw little-endian f32 metres (`f32_m`).
+    pub depth_f32_le: Vec<u8>,
+    pub detections: Vec<DetectionPayload>,
+}
+
+/// The parts of a decision the simulator acts on and reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer {
+    pub action: String,
+    pub mode: String,
+    pub target_kind: String,
+    pub summary: String,
+}
+
+#[derive(Clone)]
+pub enum NavClient {
+    Http {
+        client: reqwest::Client,
+        base: String,
+    },
+    Grpc {
+        client: NavigatorClient<Channel>,
+    },
+}
+
+pub struct SessionParams<'a> {
+    pub goal: &'a str,
+    pub width: u32,
+    pub height: u32,
+    pub hfov_deg: f64,
+    pub policy: &'a str,
+    pub seed: u64,
+    pub max_steps: u32,
+    pub success_distance_m: f64,
+}
+
+impl NavClient {
+    pub async fn connect(transport: Transport, base: &str) -> anyhow::Result<Self> {
+        let base = base.trim_end_matches('/').to_string();
+        Ok(match transport {
+            Transport::Http => Self::Http {
+                client: reqwest::Client::builder()
+                    .pool_max_idle_per_host(64)
+                    .build()?,
+                base,
+            },
+            Transport::Grpc => Self::Grpc {
+                client: NavigatorClient::connect(base)
+                    .await?
+                    .max_decoding_message_size(64 << 20),
+            },
+        })
+    }
+
+    pub async fn create_session(&self, p: &SessionParams<'_>) -> anyhow::Result<String> {
+        match self {
+            Self::Http { client, base } => {
+                let body = json!({
+                    "goal": p.goal,
+                    "camera": {"width": p.width, "height": p.height, "hfov_deg": p.hfov_deg},
+                    "options": {"policy": p.policy, "seed": p.seed, "max_steps": p.max_steps,
+                                "success_distance_m": p.success_distance_m},
+                });
+                let resp = client
+                    .post(format!("{base}/v1/sessions"))
+                    .json(&body)
+                    .send()
+                    .await?;
+                let status = resp.status();
+                let v: serde_json::Value = resp.json().await?;
+                if !status.is_success() {
+                    anyhow::bail!(
+                        "create session: {status}: {}",
+                        v["detail"].as_str().unwrap_or("")
+                    );
+                }
+                v["session_id"]
+                    .as_str()
+                    .map(str::to_string)
+                    .ok_or_else(|| anyhow::anyhow!("create session: no session_id"))
+            }
+            Self::Grpc { client } => {
+                let req = pb::CreateSessionRequest {
+                    goal: p.goal.to_string(),
+                    camera: Some(pb::Camera {
+                        width: p.width,
+                        height: p.height,
+                        hfov_deg: Some(p.hfov_deg),
+                        ..Default::default()
+                    }),
+                    agent: None,
+                    options: Some(pb::SessionOptions {
+                        policy: Some(p.policy.to_string()),
+                        reasoner: None,
+                        seed: Some(p.seed),
+                        max_steps: Some(p.max_steps),
+                        success_distance_m: Some(p.success_distance_m),
+                    }),
+                };
+                let s = client.clone().create_session(req).await.map_err(|s| {
+                    anyhow::anyhow!("create session: {}: {}", s.code(), s.message())
+                })?;
+                Ok(s.into_inner().session_id)
+            }
+        }
+    }
+
+    pub async fn delete_session(&self, id: &str) {
+        // Best effort: an idle session would also be closed by the server's timeout.
+        match self {
+            Self::Http { client, base } => {
+                let _ = client
+                    .delete(format!("{base}/v1/sessions/{id}"))
+                    .send()
+                    .await;
+            }
+            Self::Grpc { client } => {
+                let _ = client
+                    .clone()
+                    .delete_session(pb::DeleteSessionRequest {
+                        session_id: id.to_string(),
+                    })
+                    .await;
+            }
+        }
+    }
+
+    /// A per-episode channel: plain requests over HTTP, the `Navigate` stream over gRPC.
+    pub async fn channel(&self, id: &str) -> anyhow::Result<EpisodeChannel> {
+        match self {
+            Self::Http { client, base } => Ok(EpisodeChannel::Http {
+                client: client.clone(),
+                url: format!("{base}/v1/sessions/{id}/frames"),
+            }),
+            Self::Grpc { client } => {
+                let (tx, rx) = mpsc::channel::<pb::NavigateRequest>(2);
+                let stream = client
+                    .clone()
+                    .navigate(tokio_stream::wrappers::ReceiverStream::new(rx))
+                    .await
+                    .map_err(|s| anyhow::anyhow!("navigate: {}: {}", s.code(), s.message()))?
+                    .into_inner();
+                Ok(EpisodeChannel::Grpc {
+                    id: id.to_string(),
+                    tx,
+                    rx: stream,
+                })
+            }
+        }
+    }
+}
+
+pub enum EpisodeChannel {
+    Http {
+        client: reqwest::Client,
+        url: String,
+    },
+    Grpc {
+        id: String,
+        tx: mpsc::Sender<pb::NavigateRequest>,
+        rx: tonic::Streaming<pb::NavigateResponse>,
+    },
+}
+
+impl EpisodeChannel {
+    pub async fn submit(&mut self, f: FramePayload) -> anyhow::Result<Answer> {
+        match self {
+            Self::Http { client, url } => {
+                let detections: Vec<serde_json::Value> = f
+                    .detections
+                    .iter()
+                    .map(|d| {
+                        json!({"label": d.label, "score": d.score, "bbox": d.bbox,
+                               "mask": {"size": [f.height, f.width], "counts": d.rle_counts}})
+                    })
+                    .collect();
+                let body = json!({
+                    "seq": f.seq,
+                    "timestamp_s": f.seq as f64 * 0.1,
+                    "pose": {"position": f.position, "orientation": f.orientation_xyzw},
+                    "depth": {"encoding": "f32_m",
+                              "data": base64::engine::general_purpose::STANDARD.encode(&f.depth_f32_le)},
+                    "detections": detections,
+                });
+                let resp = client.post(url.as_str()).json(&body).send().await?;
+                let status = resp.status();
+                if !status.is_success() {
+                    let text = resp.text().await.unwrap_or_default();
+                    anyhow::bail!("frame {}: {status}: {text}", f.seq);
+                }
+                let d: Decision = resp.json().await?;
+                Ok(Answer {
+                    action: d.action.as_str().to_string(),
+                    mode: d.mode.as_str().to_string(),
+                    target_kind: d.target.kind.as_str().to_string(),
+                    summary: d.explanation.summary,
+                })
+            }
+            Self::Grpc { id, tx, rx } => {
+                let frame = pb::Frame {
+                    seq: f.seq,
+                    timestamp_s: f.seq as f64 * 0.1,
+                    pose: Some(pb::Pose {
+                        position: f.position.to_vec(),
+                        orientation: f.orientation_xyzw.to_vec(),
+                    }),
+                    depth: Some(pb::Image {
+                        encoding: "f32_m".to_string(),
+                        data: f.depth_f32_le,
+                    }),
+                    rgb: None,
+                    detections: f
+                        .detections
+                        .into_iter()
+                        .map(|d| pb::Detection {
+                            label: d.label,
+                            score: d.score,
+                            bbox: d.bbox.to_vec(),
+                            mask: Some(pb::Mask {
+                                size: vec![f.height, f.width],
+                                counts: d.rle_counts,
+                            }),
+                        })
+                        .collect(),
+                };
+                tx.send(pb::NavigateRequest {
+                    session_id: id.clone(),
+                    frame: Some(frame),
+                })
+                .await
+                .map_err(|_| anyhow::anyhow!("navigate stream closed"))?;
+                let resp = rx
+                    .message()
+                    .await
+                    .map_err(|s| anyhow::anyhow!("navigate: {}: {}", s.code(), s.message()))?
+                    .ok_or_else(|| anyhow::anyhow!("navigate stream ended"))?;
+                match resp.result {
+                    Some(pb::navigate_response::Result::Decision(d)) => Ok(Answer {
+                        action: d.action,
+                        mode: d.mode,
+                        target_kind: d.target.map(|t| t.kind).unwrap_or_default(),
+                        summary: d.explanation.map(|e| e.summary).unwrap_or_default(),
+                    }),
+                    Some(pb::navigate_response::Result::Problem(p)) => {
+                        anyhow::bail!(
+                            "frame {}: {} {}: {}",
+                            resp.seq,
+                            p.status,
+                            p.r#type,
+                            p.detail
+                        )
+                    }
+                    None => anyhow::bail!("frame {}: empty response", resp.seq),
+                }
+            }
+        }
+    }
+}

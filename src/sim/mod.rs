@@ -1,0 +1,18 @@
+//! Simulated houses and sensors: a scene format, ProcTHOR/iTHOR room import, house composition,
+//! a CPU ray caster for depth and instance images, and a noisy object detector on top of it.
+
+pub mod bvh;
+pub mod detector;
+pub mod grid;
+pub mod house;
+pub mod procthor;
+pub mod render;
+pub mod scene;
+
+pub use grid::GroundTruthGrid;
+pub use scene::{DoorGap, House, OrientedBox, Room, SceneError, SceneFile, SceneObject, Wall};
+pub mod client;
+pub mod episode;
+pub mod metrics;
+pub mod report;
+pub mod runner;

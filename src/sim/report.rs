@@ -1,0 +1,370 @@
+//! Run outputs: `results.json` (configuration, aggregates, per-episode results; no wall
+//! times, so the same seed reproduces it byte for byte), `summary.md`, `timing.json`, and
+//! SVG plots (per-category SR bars, top-down maps of a few episodes).
+
+use super::episode::{Episode, HouseEnv};
+use super::metrics::{Aggregate, EpisodeResult, aggregate};
+use super::runner::RunConfig;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::Arc;
+
+#[derive(Serialize)]
+struct EpisodeRow<'a> {
+    #[serde(flatten)]
+    episode: &'a Episode,
+    policy: &'a str,
+    success: bool,
+    spl: f64,
+    soft_spl: f64,
+    steps: u32,
+    path_length_m: f64,
+    final_distance_m: f64,
+    final_geodesic_m: f64,
+    stop_called: bool,
+    false_positive_stop: bool,
+    collisions: u32,
+    service_errors: u32,
+    end_reason: &'a str,
+}
+
+#[derive(Serialize)]
+struct Results<'a> {
+    config: &'a RunConfig,
+    aggregates: &'a [Aggregate],
+    episodes: Vec<EpisodeRow<'a>>,
+}
+
+fn round4(x: f64) -> f64 {
+    (x * 1e4).round() / 1e4
+}
+
+pub fn aggregates(config: &RunConfig, results: &[EpisodeResult]) -> Vec<Aggregate> {
+    config
+        .policies
+        .iter()
+        .map(|p| {
+            let rs: Vec<&EpisodeResult> = results.iter().filter(|r| &r.policy == p).collect();
+            aggregate(p, &rs)
+        })
+        .collect()
+}
+
+pub fn markdown(config: &RunConfig, aggs: &[Aggregate], wall_s: f64) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "## sgnav sim: {:?} suite, {} houses, {}x{} camera, seed {}\n",
+        config.suite,
+        config.houses.len(),
+        config.width,
+        config.height,
+        config.seed
+    );
+    let _ = writeln!(
+        s,
+        "| policy | episodes | SR | SPL | SoftSPL | final dist (m) | steps | FP stops | collisions | errors |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    for a in aggs {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.0} | {} | {} | {} |",
+            a.policy,
+            a.episodes,
+            a.sr,
+            a.spl,
+            a.soft_spl,
+            a.mean_final_distance_m,
+            a.mean_steps,
+            a.false_positive_stops,
+            a.collisions,
+            a.service_errors
+        );
+    }
+    let mut cats: Vec<&String> = aggs.iter().flat_map(|a| a.per_category.keys()).collect();
+    cats.sort();
+    cats.dedup();
+    let _ = writeln!(s, "\nPer-category SR (successes/episodes):\n");
+    let _ = writeln!(
+        s,
+        "| policy | {} |",
+        cats.iter()
+            .map(|c| c.as_str())
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    let _ = writeln!(s, "|---|{}", "---|".repeat(cats.len()));
+    for a in aggs {
+        let cells: Vec<String> = cats
+            .iter()
+            .map(|c| match a.per_category.get(*c) {
+                Some(st) => format!("{:.2} ({}/{})", st.sr, st.successes, st.episodes),
+                None => "-".to_string(),
+            })
+            .collect();
+        let _ = writeln!(s, "| {} | {} |", a.policy, cells.join(" | "));
+    }
+    let d = &config.detector;
+    let _ = writeln!(
+        s,
+        "\nDetector: miss = clamp({} + {}·d + {}·a_ref/(a + a_ref), 0, {}), a_ref = {}; confusion rate {}; goal false positives {} per frame (sticky {}); depth noise σ = {} per m. Wall time {:.0} s.",
+        d.miss_base,
+        d.miss_per_m,
+        d.miss_small,
+        d.miss_max,
+        d.area_ref_frac,
+        d.confusion_rate,
+        d.false_positive_rate,
+        d.sticky_prob,
+        config.depth_noise_sigma_m_per_m,
+        wall_s
+    );
+    s
+}
+
+pub fn results_json(config: &RunConfig, results: &[EpisodeResult]) -> anyhow::Result<String> {
+    let aggs = aggregates(config, results);
+    let mut rows: Vec<EpisodeRow<'_>> = results
+        .iter()
+        .map(|r| EpisodeRow {
+            episode: &r.episode,
+            policy: &r.policy,
+            success: r.success,
+            spl: round4(r.spl),
+            soft_spl: round4(r.soft_spl),
+            steps: r.steps,
+            path_length_m: round4(r.path_length_m),
+            final_distance_m: round4(r.final_distance_m),
+            final_geodesic_m: round4(r.final_geodesic_m),
+            stop_called: r.stop_called,
+            false_positive_stop: r.false_positive_stop,
+            collisions: r.collisions,
+            service_errors: r.service_errors,
+            end_reason: &r.end_reason,
+        })
+        .collect();
+    rows.sort_by(|a, b| a.policy.cmp(b.policy).then(a.episode.id.cmp(&b.episode.id)));
+    Ok(serde_json::to_string_pretty(&Results {
+        config,
+        aggregates: &aggs,
+        episodes: rows,
+    })?)
+}
+
+fn sr_svg(aggs: &[Aggregate]) -> String {
+    let mut cats: Vec<&String> = aggs.iter().flat_map(|a| a.per_category.keys()).collect();
+    cats.sort();
+    cats.dedup();
+    let colours = [
+        "#4477aa", "#ee6677", "#228833", "#ccbb44", "#66ccee", "#aa3377",
+    ];
+    let (w, h, left, bottom) = (120.0 + 110.0 * cats.len() as f64, 320.0, 50.0, 260.0);
+    let group_w = 90.0;
+    let bar_w = group_w / aggs.len().max(1) as f64;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n"
+    );
+    let _ = writeln!(
+        s,
+        "<text x=\"{left}\" y=\"16\" font-size=\"14\">Success rate by goal category</text>"
+    );
+    for i in 0..=4 {
+        let y = bottom - 200.0 * f64::from(i) / 4.0;
+        let _ = writeln!(
+            s,
+            "<line x1=\"{left}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/><text x=\"10\" y=\"{}\">{:.2}</text>",
+            w - 10.0,
+            y + 4.0,
+            f64::from(i) / 4.0
+        );
+    }
+    for (ci, c) in cats.iter().enumerate() {
+        let gx = left + 10.0 + ci as f64 * 110.0;
+        for (pi, a) in aggs.iter().enumerate() {
+            let sr = a.per_category.get(*c).map(|st| st.sr).unwrap_or(0.0);
+            let bh = 200.0 * sr;
+            let _ = writeln!(
+                s,
+                "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{}\"><title>{} {}: {:.2}</title></rect>",
+                gx + pi as f64 * bar_w,
+                bottom - bh,
+                bar_w - 2.0,
+                bh,
+                colours[pi % colours.len()],
+                a.policy,
+                c,
+                sr
+            );
+        }
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.1}\" y=\"{}\">{}</text>",
+            gx,
+            bottom + 16.0,
+            c
+        );
+    }
+    for (pi, a) in aggs.iter().enumerate() {
+        let x = left + pi as f64 * 150.0;
+        let _ = writeln!(
+            s,
+            "<rect x=\"{x}\" y=\"290\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{}\" y=\"301\">{}</text>",
+            colours[pi % colours.len()],
+            x + 16.0,
+            a.policy
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+fn episode_svg(env: &HouseEnv, r: &EpisodeResult) -> String {
+    let Some((lo, hi)) = env.house.floor_bounds_m() else {
+        return String::new();
+    };
+    let scale = 40.0;
+    let margin = 20.0;
+    let (w, h) = (
+        (hi[0] - lo[0]) * scale + 2.0 * margin,
+        (hi[1] - lo[1]) * scale + 2.0 * margin + 20.0,
+    );
+    let px = |p: [f64; 2]| {
+        (
+            (p[0] - lo[0]) * scale + margin,
+            (hi[1] - p[1]) * scale + margin + 20.0,
+        )
+    };
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{h:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    );
+    let _ = writeln!(
+        s,
+        "<text x=\"{margin}\" y=\"14\">{} · {} · goal {} · {} in {} steps</text>",
+        r.episode.id,
+        r.policy,
+        r.episode.goal,
+        if r.success { "success" } else { "failure" },
+        r.steps
+    );
+    for room in &env.house.rooms {
+        let pts: Vec<String> = room
+            .floor_polygon_m
+            .iter()
+            .map(|p| {
+                let (x, y) = px(*p);
+                format!("{x:.1},{y:.1}")
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "<polygon points=\"{}\" fill=\"#f4f1ea\" stroke=\"none\"/>",
+            pts.join(" ")
+        );
+    }
+    for wall in &env.house.walls {
+        for b in wall.solid_boxes() {
+            if b.bottom_m() > 1.5 {
+                continue;
+            }
+            let corners = box_corners(&b);
+            let pts: Vec<String> = corners
+                .iter()
+                .map(|p| {
+                    let (x, y) = px(*p);
+                    format!("{x:.1},{y:.1}")
+                })
+                .collect();
+            let _ = writeln!(s, "<polygon points=\"{}\" fill=\"#333\"/>", pts.join(" "));
+        }
+    }
+    for o in &env.house.objects {
+        let b = o.as_box();
+        let is_goal = o.category == r.episode.goal;
+        let pts: Vec<String> = box_corners(&b)
+            .iter()
+            .map(|p| {
+                let (x, y) = px(*p);
+                format!("{x:.1},{y:.1}")
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "<polygon points=\"{}\" fill=\"{}\" stroke=\"#888\" stroke-width=\"0.5\"><title>{}</title></polygon>",
+            pts.join(" "),
+            if is_goal { "#f39c12" } else { "#c8c8c8" },
+            o.category
+        );
+    }
+    let pts: Vec<String> = r
+        .trajectory
+        .iter()
+        .map(|p| {
+            let (x, y) = px(*p);
+            format!("{x:.1},{y:.1}")
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "<polyline points=\"{}\" fill=\"none\" stroke=\"#2c6fdb\" stroke-width=\"2\"/>",
+        pts.join(" ")
+    );
+    let (sx, sy) = px(r.episode.start_xy_m);
+    let _ = writeln!(
+        s,
+        "<circle cx=\"{sx:.1}\" cy=\"{sy:.1}\" r=\"5\" fill=\"#27ae60\"><title>start</title></circle>"
+    );
+    if let Some(end) = r.trajectory.last() {
+        let (ex, ey) = px(*end);
+        let _ = writeln!(
+            s,
+            "<circle cx=\"{ex:.1}\" cy=\"{ey:.1}\" r=\"5\" fill=\"{}\"><title>end</title></circle>",
+            if r.success { "#27ae60" } else { "#c0392b" }
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+fn box_corners(b: &super::scene::OrientedBox) -> [[f64; 2]; 4] {
+    let (s, c) = b.yaw_rad.sin_cos();
+    let [hx, hy, _] = b.half_extents_m;
+    let [cx, cy, _] = b.center_m;
+    [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
+        .map(|(x, y)| [cx + c * x - s * y, cy + s * x + c * y])
+}
+
+/// Writes every output under `dir` and returns the Markdown summary.
+pub fn write_all(
+    dir: &Path,
+    config: &RunConfig,
+    results: &[EpisodeResult],
+    envs: &[(Arc<HouseEnv>, Vec<Episode>)],
+    wall_s: f64,
+) -> anyhow::Result<String> {
+    std::fs::create_dir_all(dir.join("maps"))?;
+    let aggs = aggregates(config, results);
+    std::fs::write(dir.join("results.json"), results_json(config, results)?)?;
+    let md = markdown(config, &aggs, wall_s);
+    std::fs::write(dir.join("summary.md"), &md)?;
+    let episodes = results.len();
+    std::fs::write(
+        dir.join("timing.json"),
+        serde_json::to_string_pretty(&serde_json::json!({
+            "wall_s": wall_s,
+            "episodes": episodes,
+            "steps": results.iter().map(|r| u64::from(r.steps)).sum::<u64>(),
+        }))?,
+    )?;
+    std::fs::write(dir.join("sr_by_category.svg"), sr_svg(&aggs))?;
+    for policy in &config.policies {
+        for r in results.iter().filter(|r| &r.policy == policy).take(3) {
+            if let Some((env, _)) = envs.iter().find(|(e, _)| e.house.id == r.episode.house_id) {
+                let name = format!("{}_{}.svg", policy, r.episode.id);
+                std::fs::write(dir.join("maps").join(name), episode_svg(env, r))?;
+            }
+        }
+    }
+    Ok(md)
+}
