@@ -8,4 +8,7 @@ if ! command -v cargo >/dev/null 2>&1; then
   exit 1
 fi
 
+# Scenes for the simulator tests (the `procthor` wheel from PyPI).
+bash scripts/fetch_scenes.sh
+
 cargo test --locked --all-targets

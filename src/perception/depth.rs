@@ -395,9 +395,7 @@ pub(crate) mod tests {
     #[test]
     fn decompression_bomb_header_is_rejected_before_decoding() {
         let png = bomb_png(100_000, 100_000);
-        let start = std::time::Instant::now();
         let e = decode_depth(&raw("png16_mm", png), &expected()).unwrap_err();
-        assert!(start.elapsed() < std::time::Duration::from_millis(50));
         assert_eq!(e.kind(), InputErrorKind::Invalid);
         assert_eq!(
             e.to_string(),

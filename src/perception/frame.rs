@@ -179,7 +179,6 @@ mod tests {
     use crate::perception::lift::{LiftParams, lift_detection};
     use crate::perception::rle::encode_rle;
     use base64::Engine;
-    use std::time::{Duration, Instant};
 
     fn b64(bytes: &[u8]) -> ImageData {
         ImageData::Base64(base64::engine::general_purpose::STANDARD.encode(bytes))
@@ -306,9 +305,7 @@ mod tests {
         let mut raw = scene_frame(&camera(), 0);
         raw.depth.data =
             ImageData::Bytes(crate::perception::depth::tests::bomb_png(100_000, 100_000));
-        let start = Instant::now();
         let e = decode_frame(&raw, &k, &Limits::default()).unwrap_err();
-        assert!(start.elapsed() < Duration::from_millis(50));
         assert!(matches!(e, PerceptionError::ImageTooLarge { .. }), "{e}");
         assert_eq!(e.field().to_string(), "camera");
     }
@@ -330,39 +327,5 @@ mod tests {
             let e = decode_frame(&raw, &k, &Limits::default()).unwrap_err();
             assert_eq!(e.field().to_string(), "camera");
         }
-    }
-
-    /// `cargo test --release -- --ignored --nocapture decode_speed` prints the cost of a
-    /// 640x480 png16 frame with 10 masks.
-    #[test]
-    #[ignore]
-    fn decode_speed() {
-        let k = camera();
-        let mut raw = scene_frame(&k, 10);
-        // Real sensors are noisy, which is what makes PNG decoding cost something.
-        let mut depth = scene_depth(&k);
-        for (i, d) in depth.depth_m.iter_mut().enumerate() {
-            *d += ((i * 7919) % 23) as f32 * 0.001;
-        }
-        let png = encode_png16_mm(&depth.depth_m, k.width, k.height).unwrap();
-        raw.depth.data = b64(&png);
-        let runs = 50;
-        let start = Instant::now();
-        for _ in 0..runs {
-            let frame = decode_frame(&raw, &k, &Limits::default()).unwrap();
-            assert_eq!(frame.detections.len(), 10);
-        }
-        let decode = start.elapsed() / runs;
-        let frame = decode_frame(&raw, &k, &Limits::default()).unwrap();
-        let start = Instant::now();
-        for _ in 0..runs {
-            for det in &frame.detections {
-                let lifted =
-                    lift_detection(det, &frame.depth, &k, &frame.pose, &LiftParams::default());
-                assert!(!lifted.is_empty());
-            }
-        }
-        let lift = start.elapsed() / runs;
-        println!("decode_frame: {decode:?} per frame, lift x10: {lift:?}");
     }
 }

@@ -162,6 +162,31 @@ impl NavClient {
         }
     }
 
+    /// The session's top-down map (`GET /v1/sessions/{id}/map.png` or `GetMap`).
+    pub async fn map_png(&self, id: &str) -> anyhow::Result<Vec<u8>> {
+        match self {
+            Self::Http { client, base } => {
+                let resp = client
+                    .get(format!("{base}/v1/sessions/{id}/map.png"))
+                    .send()
+                    .await?;
+                if !resp.status().is_success() {
+                    anyhow::bail!("map: {}", resp.status());
+                }
+                Ok(resp.bytes().await?.to_vec())
+            }
+            Self::Grpc { client } => Ok(client
+                .clone()
+                .get_map(pb::GetMapRequest {
+                    session_id: id.to_string(),
+                })
+                .await
+                .map_err(|s| anyhow::anyhow!("map: {}: {}", s.code(), s.message()))?
+                .into_inner()
+                .data),
+        }
+    }
+
     /// A per-episode channel: plain requests over HTTP, the `Navigate` stream over gRPC.
     pub async fn channel(&self, id: &str) -> anyhow::Result<EpisodeChannel> {
         match self {

@@ -163,6 +163,34 @@ impl HouseEnv {
             .is_some_and(|(ix, iy)| self.grid.traversable(ix, iy))
     }
 
+    /// What a disk agent at `xy` overlaps: "wall", an object category, or "outside".
+    pub fn what_blocks(&self, xy: [f64; 2], radius_m: f64) -> String {
+        let object = self
+            .house
+            .objects
+            .iter()
+            .map(|o| (o.as_box(), o.category.as_str()))
+            .filter(|(b, _)| super::grid::blocks_agent(b))
+            .map(|(b, c)| (b.footprint_distance_m(xy), c))
+            .filter(|(d, _)| *d < radius_m)
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let wall = self
+            .house
+            .walls
+            .iter()
+            .flat_map(|w| w.solid_boxes())
+            .filter(super::grid::blocks_agent)
+            .map(|b| b.footprint_distance_m(xy))
+            .filter(|d| *d < radius_m)
+            .min_by(f64::total_cmp);
+        match (object, wall) {
+            (Some((od, c)), Some(wd)) if od <= wd => c.to_string(),
+            (Some((_, c)), None) => c.to_string(),
+            (_, Some(_)) => "wall".to_string(),
+            (None, None) => "outside".to_string(),
+        }
+    }
+
     /// Draws `count` episodes, cycling through the HM3D goals present in the house.
     pub fn sample_episodes(&self, count: usize, seed: u64, success_m: f64) -> Vec<Episode> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

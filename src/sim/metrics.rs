@@ -22,6 +22,8 @@ pub struct EpisodeResult {
     /// The agent stopped at an object it believed to be the goal, and it was not.
     pub false_positive_stop: bool,
     pub collisions: u32,
+    /// What each blocked forward step ran into: "wall" or an object category.
+    pub collided_with: Vec<String>,
     /// Frames the service rejected or could not answer.
     pub service_errors: u32,
     pub end_reason: String,

@@ -25,6 +25,7 @@ struct EpisodeRow<'a> {
     stop_called: bool,
     false_positive_stop: bool,
     collisions: u32,
+    collided_with: &'a [String],
     service_errors: u32,
     end_reason: &'a str,
 }
@@ -141,6 +142,7 @@ pub fn results_json(config: &RunConfig, results: &[EpisodeResult]) -> anyhow::Re
             stop_called: r.stop_called,
             false_positive_stop: r.false_positive_stop,
             collisions: r.collisions,
+            collided_with: &r.collided_with,
             service_errors: r.service_errors,
             end_reason: &r.end_reason,
         })

@@ -5,7 +5,7 @@ use super::client::{
     Answer, DetectionPayload, EpisodeChannel, FramePayload, NavClient, SessionParams, Transport,
 };
 use super::detector::{DetectorConfig, NoisyDetector, add_depth_noise};
-use super::episode::{Episode, HouseEnv};
+use super::episode::{AGENT_RADIUS_M, Episode, HouseEnv};
 use super::house::{ComposeConfig, compose_scene_file};
 use super::metrics::{EpisodeResult, soft_spl, spl};
 use super::procthor::load_rooms;
@@ -90,6 +90,9 @@ pub struct SimArgs {
     pub depth_noise: f32,
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
+    /// Save the service's final map (map.png) of every episode whose id matches this prefix.
+    #[arg(long)]
+    pub save_maps: Option<String>,
     /// Write the houses used to this scene file.
     #[arg(long)]
     pub export_scenes: Option<PathBuf>,
@@ -293,6 +296,8 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
     });
     let permits = Arc::new(tokio::sync::Semaphore::new(args.concurrency));
     let sim = Arc::new(EpisodeSettings {
+        save_maps: args.save_maps.clone(),
+        out: Some(args.out.clone()),
         width: args.width,
         height: args.height,
         hfov_deg: args.hfov_deg,
@@ -339,6 +344,8 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
 }
 
 pub struct EpisodeSettings {
+    pub save_maps: Option<String>,
+    pub out: Option<PathBuf>,
     pub width: u32,
     pub height: u32,
     pub hfov_deg: f64,
@@ -374,6 +381,11 @@ impl Agent {
 
     /// Executes an action against the ground truth; true when a forward step was blocked.
     fn apply(&mut self, action: &str, env: &HouseEnv, path_m: &mut f64) -> bool {
+        self.apply_hit(action, env, path_m).is_some()
+    }
+
+    /// Like [`Agent::apply`], naming what blocked a forward step ("wall" or a category).
+    fn apply_hit(&mut self, action: &str, env: &HouseEnv, path_m: &mut f64) -> Option<String> {
         match action {
             "move_forward" => {
                 let (s, c) = self.yaw.sin_cos();
@@ -383,7 +395,7 @@ impl Agent {
                     env.free_at([self.xy[0] + t * c, self.xy[1] + t * s])
                 });
                 if !clear {
-                    return true;
+                    return Some(env.what_blocks(next, AGENT_RADIUS_M));
                 }
                 self.xy = next;
                 *path_m += STEP_M;
@@ -392,7 +404,7 @@ impl Agent {
             "turn_right" => self.yaw = f64::from(wrap_angle_rad((self.yaw - TURN_RAD) as f32)),
             _ => {}
         }
-        false
+        None
     }
 }
 
@@ -499,6 +511,7 @@ fn finish(
             && !success
             && o.last.as_ref().is_some_and(|a| a.target_kind == "object"),
         collisions: o.collisions,
+        collided_with: o.hits,
         service_errors: o.service_errors,
         end_reason: o.end_reason,
         trajectory: o.trajectory,
@@ -515,6 +528,7 @@ struct Outcome {
     end_reason: String,
     trajectory: Vec<[f64; 2]>,
     last: Option<Answer>,
+    hits: Vec<String>,
 }
 
 async fn run_episode(
@@ -550,6 +564,7 @@ async fn run_episode(
         end_reason: format!("step budget of {} used", sim.max_steps),
         trajectory: vec![ep.start_xy_m],
         last: None,
+        hits: Vec::new(),
     };
     let mut detector = NoisyDetector::new(sim.detector.clone(), ep.seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(ep.seed ^ 0x005e_ed0f_de97);
@@ -577,13 +592,28 @@ async fn run_episode(
             o.last = Some(answer);
             break;
         }
-        if o.agent.apply(&answer.action, &env, &mut o.path_m) {
+        if let Some(hit) = o.agent.apply_hit(&answer.action, &env, &mut o.path_m) {
             o.collisions += 1;
+            o.hits.push(hit);
         }
         o.trajectory.push(o.agent.xy);
         o.last = Some(answer);
     }
     drop(channel);
+    if let Some(prefix) = &sim.save_maps
+        && ep.id.starts_with(prefix.as_str())
+        && let Some(dir) = &sim.out
+    {
+        // A map that cannot be fetched only costs the picture, not the episode.
+        if let Ok(png) = client.map_png(&id).await {
+            let _ = std::fs::create_dir_all(dir.join("service_maps"));
+            let _ = std::fs::write(
+                dir.join("service_maps")
+                    .join(format!("{policy}_{}.png", ep.id)),
+                png,
+            );
+        }
+    }
     client.delete_session(&id).await;
     Ok(finish(&env, &ep, policy, sim, o))
 }
@@ -606,6 +636,7 @@ fn run_oracle(env: &HouseEnv, ep: &Episode, sim: &EpisodeSettings) -> EpisodeRes
         end_reason: format!("step budget of {} used", sim.max_steps),
         trajectory: vec![ep.start_xy_m],
         last: None,
+        hits: Vec::new(),
     };
     let Ok(mask) = BoolMask::new(
         env.grid.width,
@@ -675,4 +706,178 @@ fn run_oracle(env: &HouseEnv, ep: &Episode, sim: &EpisodeSettings) -> EpisodeRes
         o.trajectory.push(o.agent.xy);
     }
     finish(env, ep, ORACLE, sim, o)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scene::{Room, SceneObject, Wall};
+
+    /// A 6 x 4 m room with a bed at its east end.
+    fn one_room() -> HouseEnv {
+        let corners = [[0.0, 0.0], [6.0, 0.0], [6.0, 4.0], [0.0, 4.0]];
+        let walls = (0..4)
+            .map(|i| Wall {
+                from_m: corners[i],
+                to_m: corners[(i + 1) % 4],
+                height_m: 2.5,
+                thickness_m: 0.1,
+                doors: Vec::new(),
+            })
+            .collect();
+        let house = House {
+            id: "scripted".to_string(),
+            rooms: vec![Room {
+                id: "r0".to_string(),
+                room_type: "bedroom".to_string(),
+                floor_polygon_m: corners.to_vec(),
+            }],
+            walls,
+            objects: vec![SceneObject {
+                id: 1,
+                category: "bed".to_string(),
+                center_m: [5.0, 2.0, 0.3],
+                half_extents_m: [0.9, 0.8, 0.3],
+                yaw_rad: 0.0,
+            }],
+        };
+        HouseEnv::new(house).unwrap()
+    }
+
+    fn settings() -> EpisodeSettings {
+        EpisodeSettings {
+            save_maps: None,
+            out: None,
+            width: 16,
+            height: 12,
+            hfov_deg: 79.0,
+            max_steps: 500,
+            success_m: 1.0,
+            detector: DetectorConfig::default(),
+            depth_noise: 0.0,
+        }
+    }
+
+    #[test]
+    fn scripted_episode_success_and_spl_by_hand() {
+        let env = one_room();
+        let sim = settings();
+        // Start at (1, 2) facing +x. The bed's footprint starts at x = 4.1, so the success
+        // region starts at x = 3.1: the straight-line optimum is 2.1 m (the geodesic on a
+        // 5 cm grid is within a cell of it).
+        let viewpoints = env.viewpoints("bed", 1.0);
+        let optimal = env.geodesic_to([1.0, 2.0], &viewpoints).unwrap();
+        assert!((optimal - 2.1).abs() < 0.08, "optimal {optimal}");
+        let ep = Episode {
+            id: "scripted-00".into(),
+            house_id: "scripted".into(),
+            goal: "bed".into(),
+            start_xy_m: [1.0, 2.0],
+            start_yaw_rad: 0.0,
+            optimal_m: optimal,
+            seed: 1,
+        };
+        // A detour: turn left, one step, turn back right, then ten steps straight east.
+        let script = [
+            "turn_left",
+            "turn_left",
+            "turn_left",
+            "move_forward",
+            "turn_right",
+            "turn_right",
+            "turn_right",
+        ];
+        let mut o = Outcome {
+            agent: Agent {
+                xy: ep.start_xy_m,
+                yaw: 0.0,
+            },
+            steps: 0,
+            path_m: 0.0,
+            stop_called: false,
+            collisions: 0,
+            service_errors: 0,
+            end_reason: String::new(),
+            trajectory: vec![ep.start_xy_m],
+            last: None,
+            hits: Vec::new(),
+        };
+        for a in script
+            .iter()
+            .chain(std::iter::repeat_n(&"move_forward", 10))
+        {
+            assert!(!o.agent.apply(a, &env, &mut o.path_m), "{a} collided");
+            o.steps += 1;
+        }
+        o.stop_called = true;
+        o.steps += 1;
+        // 11 steps of 0.25 m: 2.75 m walked; now at x = 3.5, y = 2.25, 0.6 m from the bed.
+        assert!((o.path_m - 2.75).abs() < 1e-9);
+        assert!((o.agent.xy[0] - 3.5).abs() < 1e-6 && (o.agent.xy[1] - 2.25).abs() < 1e-6);
+        let r = finish(&env, &ep, "scripted", &sim, o);
+        assert!(r.success);
+        assert!((r.final_distance_m - 0.6).abs() < 1e-6);
+        assert!((r.spl - optimal / 2.75).abs() < 1e-9, "spl {}", r.spl);
+        assert_eq!(r.final_geodesic_m, 0.0);
+        assert!((r.soft_spl - optimal / 2.75).abs() < 1e-9);
+        assert!(!r.false_positive_stop);
+    }
+
+    #[test]
+    fn stopping_short_is_a_failure_with_partial_soft_spl() {
+        let env = one_room();
+        let sim = settings();
+        let viewpoints = env.viewpoints("bed", 1.0);
+        let optimal = env.geodesic_to([1.0, 2.0], &viewpoints).unwrap();
+        let ep = Episode {
+            id: "short-00".into(),
+            house_id: "scripted".into(),
+            goal: "bed".into(),
+            start_xy_m: [1.0, 2.0],
+            start_yaw_rad: 0.0,
+            optimal_m: optimal,
+            seed: 1,
+        };
+        let mut o = Outcome {
+            agent: Agent {
+                xy: ep.start_xy_m,
+                yaw: 0.0,
+            },
+            steps: 0,
+            path_m: 0.0,
+            stop_called: true,
+            collisions: 0,
+            service_errors: 0,
+            end_reason: String::new(),
+            trajectory: vec![],
+            hits: Vec::new(),
+            last: Some(Answer {
+                action: "stop".into(),
+                mode: "done".into(),
+                target_kind: "object".into(),
+                summary: String::new(),
+            }),
+        };
+        for _ in 0..4 {
+            o.agent.apply("move_forward", &env, &mut o.path_m);
+        }
+        let r = finish(&env, &ep, "scripted", &sim, o);
+        // At x = 2: 2.1 m from the bed, 1.1 m of geodesic left; stopped at a believed goal.
+        assert!(!r.success);
+        assert_eq!(r.spl, 0.0);
+        assert!((r.final_geodesic_m - (optimal - 1.0)).abs() < 0.08);
+        let expected = (1.0 - r.final_geodesic_m / optimal) * (optimal / optimal.max(1.0));
+        assert!((r.soft_spl - expected).abs() < 1e-9);
+        assert!(r.false_positive_stop);
+    }
+
+    #[test]
+    fn unavailable_policies_are_rejected_up_front() {
+        let e = check_policies(&["fbe".into(), "sgnav".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not available"), "{e}");
+        assert!(check_policies(&["teleport".into()]).is_err());
+        assert!(check_policies(&["fbe".into(), "random-frontier".into(), "oracle".into()]).is_ok());
+    }
 }
