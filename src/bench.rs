@@ -77,6 +77,8 @@ pub struct BenchArgs {
     /// Skip the loopback load run.
     #[arg(long)]
     pub skip_load: bool,
+    #[arg(long, default_value_t = 5.0)]
+    pub overload_seconds: f64,
     /// Side of the explored square for the large-map planning measurement.
     #[arg(long, default_value_t = 20.0)]
     pub explored_side_m: f32,
@@ -428,46 +430,93 @@ async fn load_bench(args: &BenchArgs) -> anyhow::Result<()> {
         total.other
     );
 
-    // Above capacity: every session receives a burst of 3x its mailbox at once, seqs in
-    // order but racing; 409 is the correct answer for a frame overtaken by a later one.
+    // Above capacity: every session pipelines `mailbox + 4` frames at a time over its own
+    // HTTP/2 connection (in order, without waiting for answers), as a robot streaming
+    // faster than the service can answer would. Frames past the mailbox must get 429.
     let capacity = cfg.session.mailbox_capacity;
-    let burst = capacity * 3;
+    let depth = capacity + 4;
     println!(
-        "== overload: {} sessions at once, bursts of {burst} concurrent frames each (mailbox {capacity})",
-        ids.len()
+        "== overload: {} sessions, each pipelining {depth} frames at a time (mailbox {capacity}), {:.0} s",
+        ids.len(),
+        args.overload_seconds
     );
-    let mut over = LoadStats::default();
-    let mut futs = Vec::new();
-    for (n, id) in ids.iter().enumerate() {
-        for j in 0..burst {
-            let seq = 1_000_000 + (n * burst + j) as u64;
-            let tail = &body_tail[j % body_tail.len()];
-            let body = format!("{{\"seq\":{seq},{tail}");
-            futs.push(
-                client
-                    .post(format!("{base}/v1/sessions/{id}/frames"))
-                    .header("content-type", "application/json")
-                    .body(body)
-                    .send(),
-            );
-        }
-    }
-    for r in futures::future::join_all(futs).await {
-        match r {
-            Ok(r) if r.status().is_success() => over.ok += 1,
-            Ok(r) if r.status().as_u16() == 429 => {
-                over.busy += 1;
-                if r.headers().get("retry-after").is_none() {
-                    over.busy_without_retry_after += 1;
+    let overload_deadline = Instant::now() + Duration::from_secs_f64(args.overload_seconds);
+    let overload_started = Instant::now();
+    let mut streams = Vec::new();
+    for id in ids.clone() {
+        let base = base.clone();
+        let tails = body_tail.clone();
+        let h2 = reqwest::Client::builder().http2_prior_knowledge().build()?;
+        streams.push(tokio::spawn(async move {
+            use futures::StreamExt;
+            let mut st = LoadStats::default();
+            let mut inflight = futures::stream::FuturesOrdered::new();
+            let mut seq = 2_000_000u64;
+            loop {
+                while inflight.len() < depth && Instant::now() < overload_deadline {
+                    seq += 1;
+                    let tail = &tails[(seq as usize) % tails.len()];
+                    let body = format!("{{\"seq\":{seq},{tail}");
+                    let req = h2
+                        .post(format!("{base}/v1/sessions/{id}/frames"))
+                        .header("content-type", "application/json")
+                        .body(body);
+                    inflight.push_back(async move {
+                        let t = Instant::now();
+                        match req.send().await {
+                            Ok(r) => {
+                                let status = r.status().as_u16();
+                                let retry_after = r.headers().get("retry-after").is_some();
+                                let _ = r.bytes().await;
+                                (status, retry_after, t.elapsed().as_secs_f64() * 1e3)
+                            }
+                            Err(_) => (0, false, 0.0),
+                        }
+                    });
+                    // Keep the sending order on the wire.
+                    tokio::task::yield_now().await;
+                }
+                let Some((status, retry_after, ms)) = inflight.next().await else {
+                    break;
+                };
+                match status {
+                    200 => {
+                        st.ok += 1;
+                        st.latencies_ms.push(ms);
+                    }
+                    429 => {
+                        st.busy += 1;
+                        st.busy_without_retry_after += u64::from(!retry_after);
+                    }
+                    409 => st.conflicts += 1,
+                    _ => st.other += 1,
                 }
             }
-            Ok(r) if r.status().as_u16() == 409 => over.conflicts += 1,
-            _ => over.other += 1,
-        }
+            st
+        }));
     }
+    let mut over = LoadStats::default();
+    for t in streams {
+        let st = t.await?;
+        over.ok += st.ok;
+        over.busy += st.busy;
+        over.busy_without_retry_after += st.busy_without_retry_after;
+        over.conflicts += st.conflicts;
+        over.other += st.other;
+        over.latencies_ms.extend(st.latencies_ms);
+    }
+    let elapsed = overload_started.elapsed().as_secs_f64();
+    let s = summarize(std::mem::take(&mut over.latencies_ms));
     println!(
-        "accepted {}, 429 {} ({} without Retry-After), 409 overtaken {}, other errors {}",
-        over.ok, over.busy, over.busy_without_retry_after, over.conflicts, over.other
+        "served {:.1} frames/s (p50 {:.1} ms, p99 {:.1} ms); ok {}, 429 {} ({} without Retry-After), 409 reordered {}, other errors {}",
+        over.ok as f64 / elapsed,
+        s.median,
+        s.p99,
+        over.ok,
+        over.busy,
+        over.busy_without_retry_after,
+        over.conflicts,
+        over.other
     );
     let _ = stop_tx.send(());
     server.await??;

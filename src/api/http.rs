@@ -7,7 +7,7 @@ use super::json::ApiJson;
 use super::sse;
 use crate::session::{CreateSessionRequest, Registry};
 use axum::Router;
-use axum::extract::{Path, State};
+use axum::extract::{FromRequest, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use std::sync::Arc;
@@ -111,19 +111,27 @@ async fn delete_session(
     Ok(StatusCode::NO_CONTENT)
 }
 
-#[tracing::instrument(skip_all, fields(session_id = %id, seq = frame.seq))]
+/// Admission comes first, before the body is read: a busy session costs an overloaded
+/// server nothing but this check.
+#[tracing::instrument(skip_all, fields(session_id = %id, seq))]
 async fn submit_frame(
     State(st): State<AppState>,
     Path(id): Path<String>,
-    ApiJson(frame): ApiJson<FrameJson>,
+    request: axum::extract::Request,
 ) -> Result<Response, ApiError> {
+    let admission = st
+        .registry
+        .admit(&id)
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    let ApiJson(frame) = ApiJson::<FrameJson>::from_request(request, &()).await?;
+    tracing::Span::current().record("seq", frame.seq);
     let raw = raw_frame(frame).map_err(|(field, detail)| ApiError::Invalid {
         detail: format!("{field}: {detail}"),
         field: Some(field.to_string()),
     })?;
     let decision = st
         .registry
-        .submit_frame(&id, &raw)
+        .submit_admitted(admission, &raw)
         .await
         .map_err(|e| ApiError::from_frame(e, st.retry_after_s()))?;
     Ok(axum::Json(decision.as_ref()).into_response())

@@ -10,5 +10,5 @@ pub use actor::{
     SessionEvent, SessionInfo, SessionState,
 };
 pub use error::SessionError;
-pub use registry::{CreateError, FrameError, Registry, SessionHandle};
+pub use registry::{Admission, CreateError, FrameError, Registry, SessionHandle};
 pub use spec::{CreateSessionRequest, SessionSpec, SpecError};

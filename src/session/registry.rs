@@ -26,6 +26,9 @@ pub struct SessionHandle {
     info: watch::Receiver<SessionInfo>,
     events: broadcast::Sender<SessionEvent>,
     cancel: CancellationToken,
+    /// Frames admitted and not yet answered: one being processed plus a full mailbox.
+    /// Taken before decoding, so overload is refused at once instead of queueing work.
+    admitted: Arc<tokio::sync::Semaphore>,
 }
 
 impl SessionHandle {
@@ -41,6 +44,12 @@ impl SessionHandle {
     pub async fn closed(&self) {
         self.tx.closed().await
     }
+}
+
+/// A reserved place in one session's queue; dropping it frees the place.
+pub struct Admission {
+    handle: SessionHandle,
+    _permit: tokio::sync::OwnedSemaphorePermit,
 }
 
 /// Why a frame was not turned into a decision.
@@ -191,6 +200,9 @@ impl Registry {
             info: info_rx,
             events,
             cancel: cancel.clone(),
+            admitted: Arc::new(tokio::sync::Semaphore::new(
+                self.cfg.session.mailbox_capacity + 1,
+            )),
         };
         self.sessions.insert(id.clone(), handle);
         self.metrics.sessions_created.inc();
@@ -241,17 +253,47 @@ impl Registry {
         Ok(())
     }
 
-    /// Validates and decodes `raw` against the session's camera, then queues it. A full
-    /// mailbox is refused at once (429) rather than making the robot wait unboundedly.
+    /// Reserves a place for one frame of session `id`: at most mailbox + 1 frames are
+    /// admitted at once, so overload is refused (429) before the body is even read.
+    pub fn admit(&self, id: &str) -> Result<Admission, SessionError> {
+        if self.is_draining() {
+            return Err(SessionError::Draining);
+        }
+        let handle = self.get(id)?;
+        let permit =
+            handle
+                .admitted
+                .clone()
+                .try_acquire_owned()
+                .map_err(|_| SessionError::Busy {
+                    id: id.to_string(),
+                    capacity: self.cfg.session.mailbox_capacity,
+                })?;
+        Ok(Admission {
+            handle,
+            _permit: permit,
+        })
+    }
+
+    /// Admits, validates and decodes `raw`, then queues it.
     pub async fn submit_frame(
         &self,
         id: &str,
         raw: &RawFrame,
     ) -> Result<Arc<Decision>, FrameError> {
-        if self.is_draining() {
-            return Err(SessionError::Draining.into());
-        }
-        let handle = self.get(id)?;
+        let admission = self.admit(id)?;
+        self.submit_admitted(admission, raw).await
+    }
+
+    /// Validates and decodes `raw` against the session's camera, then queues it for the
+    /// actor; the admission is released when the decision is back.
+    pub async fn submit_admitted(
+        &self,
+        admission: Admission,
+        raw: &RawFrame,
+    ) -> Result<Arc<Decision>, FrameError> {
+        let handle = &admission.handle;
+        let id = handle.id.as_ref();
         {
             let info = handle.info.borrow();
             if let Some(last) = info.last_seq
