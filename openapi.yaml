@@ -191,6 +191,53 @@ paths:
           content:
             application/openmetrics-text:
               schema: { type: string }
+  /:
+    get:
+      operationId: dashboard
+      summary: Live web dashboard (HTML page)
+      description: |
+        A page that reads only this public API: live sessions, and per session the
+        occupancy map with the trajectory and targets, the scene graph, the latest
+        explanation and timings, and a timeline of the decisions seen since it opened.
+        Served with `Cache-Control: no-cache` and a strong `ETag` (304 on `If-None-Match`).
+      responses:
+        '200':
+          description: The dashboard page
+          headers:
+            ETag: { schema: { type: string } }
+            Cache-Control: { schema: { type: string, const: no-cache } }
+          content:
+            text/html:
+              schema: { type: string }
+        '304': { description: Not modified (the `If-None-Match` tag matched) }
+  /assets/app.js:
+    get:
+      operationId: dashboardScript
+      summary: The dashboard's script
+      responses:
+        '200':
+          description: JavaScript
+          headers:
+            ETag: { schema: { type: string } }
+            Cache-Control: { schema: { type: string, const: no-cache } }
+          content:
+            text/javascript:
+              schema: { type: string }
+        '304': { description: Not modified (the `If-None-Match` tag matched) }
+  /assets/style.css:
+    get:
+      operationId: dashboardStyle
+      summary: The dashboard's style sheet
+      responses:
+        '200':
+          description: CSS
+          headers:
+            ETag: { schema: { type: string } }
+            Cache-Control: { schema: { type: string, const: no-cache } }
+          content:
+            text/css:
+              schema: { type: string }
+        '304': { description: Not modified (the `If-None-Match` tag matched) }
 components:
   parameters:
     SessionId:
@@ -418,11 +465,12 @@ components:
         distance_m: { type: number, description: Top-down distance from the agent to the object footprint }
     Timings:
       type: object
-      required: [decode, map, plan, total]
+      required: [decode, map, graph, plan, total]
       description: Milliseconds per stage
       properties:
         decode: { type: number }
         map: { type: number }
+        graph: { type: number, description: Scene-graph update and subgraph scoring }
         plan: { type: number }
         total: { type: number }
     Decision:

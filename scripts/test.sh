@@ -11,4 +11,18 @@ fi
 # Scenes for the simulator tests (the `procthor` wheel from PyPI).
 bash scripts/fetch_scenes.sh
 
+# The dashboard's browser test (tests/dashboard.rs): Debian's Chromium, and npm
+# playwright-core (it drives that Chromium; no browser is ever downloaded through it).
+if [ ! -x /usr/bin/chromium ]; then
+  apt-get update
+  DEBIAN_FRONTEND=noninteractive apt-get install -y chromium
+fi
+if [ ! -d tests/dashboard/node_modules/playwright-core ]; then
+  if ! command -v npm >/dev/null 2>&1; then
+    echo "node and npm are required for the dashboard test (Node.js 20 or newer)" >&2
+    exit 1
+  fi
+  (cd tests/dashboard && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund)
+fi
+
 cargo test --locked --all-targets

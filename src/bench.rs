@@ -247,7 +247,9 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut params = spec.nav_params(&cfg);
     params.look_around = false;
     let before = live_bytes();
-    let mut nav = Navigator::new(params.clone());
+    let reasoner: Arc<dyn crate::reasoning::Reasoner> =
+        Arc::new(crate::reasoning::EmbeddedReasoner::builtin()?);
+    let mut nav = Navigator::new(params.clone(), reasoner).map_err(anyhow::Error::msg)?;
     let mut map_ms = Vec::new();
     let mut plan_ms = Vec::new();
     for i in 0..args.frames {
@@ -304,6 +306,7 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
         ),
         summarize(big_ms),
     );
+    graph_bench(args)?;
     if live_bytes() == 0 && session_bytes == 0 {
         println!("session memory: not measured (binary without the counting allocator)");
     } else {
@@ -314,6 +317,36 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
         );
     }
     drop(nav);
+    Ok(())
+}
+
+/// Scene-graph update for a frame with 10 detections on a graph of 200 objects, and the
+/// reasoner traffic per confirmed object.
+fn graph_bench(args: &BenchArgs) -> anyhow::Result<()> {
+    let mut scene =
+        crate::graph::bench_support::bench_scene(200, 10).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut ms = Vec::new();
+    let mut detections = 0;
+    for i in 0..args.frames {
+        let r = scene.step(1000 + i as u64);
+        detections = r.detections;
+        ms.push(r.duration.as_secs_f64() * 1e3);
+    }
+    row(
+        &format!("graph update ({detections} detections, 200 objects)"),
+        summarize(ms),
+    );
+    let stats = scene.graph.stats();
+    println!(
+        "graph: {} objects, {} edges; reasoner requests {} ({} relation batches for {} pairs, {} room-type questions): {:.3} relation requests per confirmed object",
+        stats.objects,
+        stats.edges,
+        stats.reasoner_requests,
+        stats.relation_requests,
+        stats.pairs_asked,
+        stats.room_type_requests,
+        stats.relation_requests as f64 / stats.objects.max(1) as f64
+    );
     Ok(())
 }
 

@@ -89,6 +89,9 @@ pub struct NavigationConfig {
     /// Goal detections of one object needed before the agent may stop at it.
     pub goal_min_observations: u32,
     pub goal_min_score: f64,
+    /// Re-perception (policy `sgnav`): credibility S_thres needed within N_max observations.
+    pub credibility_threshold: f64,
+    pub max_verify_observations: u32,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -173,6 +176,8 @@ impl Default for NavigationConfig {
             collision_threshold_m: 0.08,
             goal_min_observations: 2,
             goal_min_score: 0.3,
+            credibility_threshold: 0.8,
+            max_verify_observations: 10,
         }
     }
 }
@@ -258,6 +263,10 @@ impl Config {
             self.navigation.collision_threshold_m,
         );
         positive(
+            "navigation.credibility_threshold",
+            self.navigation.credibility_threshold,
+        );
+        positive(
             "perception.detection_max_depth_m",
             self.perception.detection_max_depth_m,
         );
@@ -293,6 +302,9 @@ impl Config {
         }
         if self.server.max_body_bytes < 1024 {
             bad.push("server.max_body_bytes must be at least 1024".to_string());
+        }
+        if self.navigation.max_verify_observations == 0 {
+            bad.push("navigation.max_verify_observations must be at least 1".to_string());
         }
         if self.navigation.max_steps == 0 {
             bad.push("navigation.max_steps must be at least 1".to_string());

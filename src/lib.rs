@@ -13,6 +13,7 @@ pub mod mapping;
 pub mod metrics;
 pub mod navigation;
 pub mod perception;
+pub mod reasoning;
 pub mod session;
 pub mod sim;
 pub mod telemetry;

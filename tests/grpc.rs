@@ -264,14 +264,14 @@ async fn unary_calls_and_error_codes() {
             .starts_with("pose.position"),
         "{err:?}"
     );
-    // Unsupported policy: UNIMPLEMENTED.
+    // A reasoner this build cannot run: UNIMPLEMENTED.
     let mut req = create_request("chair");
     req.options = Some(pb::SessionOptions {
-        policy: Some("sgnav".to_string()),
+        reasoner: Some("llm".to_string()),
         ..Default::default()
     });
     assert_eq!(
-        grpc.create_session(req).await.expect_err("sgnav").code(),
+        grpc.create_session(req).await.expect_err("llm").code(),
         Code::Unimplemented
     );
     // Unknown session: NOT_FOUND.

@@ -294,7 +294,7 @@ async fn bad_session_requests_are_rejected_clearly() {
     .await;
     assert_eq!((s, p["field"].as_str()), (422, Some("camera")));
     let (s, p) = problem(
-        post(json!({"goal": "bed", "camera": {"width": 640, "height": 480, "hfov_deg": 79}, "options": {"policy": "sgnav"}}))
+        post(json!({"goal": "bed", "camera": {"width": 640, "height": 480, "hfov_deg": 79}, "options": {"reasoner": "llm"}}))
             .await
             .expect("send"),
     )

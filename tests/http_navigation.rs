@@ -219,7 +219,13 @@ async fn a_goal_detection_leads_to_approach_then_stop_near_it() {
             .iter()
             .any(|n| n["label"] == "bed" && n["kind"] == "object")
     );
-    assert_eq!(graph["edges"].as_array().map(Vec::len), Some(0));
+    // The table was seen too, and every edge joins two nodes of this graph.
+    assert!(nodes.iter().any(|n| n["label"] == "table"), "{graph}");
+    let ids: Vec<&str> = nodes.iter().filter_map(|n| n["id"].as_str()).collect();
+    for e in graph["edges"].as_array().expect("edges") {
+        assert!(ids.contains(&e["source"].as_str().unwrap_or("")), "{e}");
+        assert!(ids.contains(&e["target"].as_str().unwrap_or("")), "{e}");
+    }
 
     let info: Value = client
         .get(server.url(&format!("/v1/sessions/{id}")))

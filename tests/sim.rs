@@ -163,18 +163,18 @@ fn exported_scenes_load_back_and_give_the_same_episodes() {
 }
 
 #[test]
-fn unavailable_policies_are_refused_with_a_clear_message() {
+fn unknown_policies_are_refused_with_a_clear_message() {
     let o = sgnav(&[
         "sim",
         "--suite",
         "smoke",
         "--policies",
-        "fbe,sgnav",
+        "fbe,astar",
         "--quiet",
         "--out",
         out_dir("refused").to_str().expect("utf-8"),
     ]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("policy \"sgnav\" is not available"), "{err}");
+    assert!(err.contains("unknown policy \"astar\""), "{err}");
 }

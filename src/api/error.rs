@@ -206,6 +206,7 @@ impl ApiError {
         match e {
             CreateError::Spec(s) => Self::from(s),
             CreateError::Session(s) => Self::from_session(s, retry_after_s),
+            CreateError::Internal(s) => Self::Internal(s),
         }
     }
 }

@@ -174,6 +174,7 @@ pub fn decision(d: &Decision) -> pb::Decision {
             map: d.timings_ms.map,
             plan: d.timings_ms.plan,
             total: d.timings_ms.total,
+            graph: d.timings_ms.graph,
         }),
     }
 }

@@ -49,6 +49,9 @@ http_routes! {
     GET "/healthz" => healthz,
     GET "/readyz" => readyz,
     GET "/metrics" => metrics,
+    GET "/" => super::dashboard::index,
+    GET "/assets/app.js" => super::dashboard::app_js,
+    GET "/assets/style.css" => super::dashboard::style_css,
 }
 
 pub fn router(state: AppState) -> Router {

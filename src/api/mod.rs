@@ -1,6 +1,7 @@
 //! HTTP (axum) and gRPC (tonic) on one port. Handlers are stateless; they route to the
 //! session registry.
 
+mod dashboard;
 pub mod dto;
 pub mod error;
 mod grpc;
@@ -115,7 +116,7 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let metrics = Arc::new(Metrics::new());
-    let registry = Registry::new(cfg.clone(), metrics);
+    let registry = Registry::new(cfg.clone(), metrics)?;
     let App { router, health } = build_app(registry.clone()).await?;
     let signalled = CancellationToken::new();
     let drain = {

@@ -1,73 +1,50 @@
-//! Scene graph types: the documented shape of `GET /v1/sessions/{id}/graph`.
+//! The online hierarchical 3D scene graph of SG-Nav: objects fused from posed detections,
+//! groups of related objects, rooms segmented from the occupancy map, and the edges between
+//! them, built incrementally as frames arrive.
 //!
-//! Until the online scene graph lands, a session's graph holds the object nodes its goal
-//! tracker knows about (goal-category detections fused in 3D) and no edges.
+//! [`OnlineGraph::update`] does the per-frame work and never waits for a reasoner: relation
+//! questions for newly confirmed objects are queued as [`RelationBatch`]es that the caller
+//! takes, answers (remote LLM or embedded reasoner) and applies whenever it can. The public
+//! snapshot types are in [`types`], the shape of `GET /v1/sessions/{id}/graph`.
 
-use serde::{Deserialize, Serialize};
+pub mod bench_support;
+mod config;
+mod edges;
+mod geometry;
+mod groups;
+mod objects;
+mod rooms;
+mod scene_graph;
+mod signature;
+mod spatial;
+mod subgraph;
+#[cfg(test)]
+mod tests;
+pub mod types;
+mod vocab;
+mod voxel;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum NodeKind {
-    Object,
-    Group,
-    Room,
-}
+pub use config::{EdgeConfig, GraphConfig, GroupConfig, ObjectConfig, RoomConfig};
+pub use edges::{AppliedRelations, RelationBatch};
+pub use objects::ObjectView;
+pub use rooms::RoomRegion;
+pub use scene_graph::{GraphStats, OnlineGraph, RoomView, UpdateReport};
+pub use signature::{Fnv1a, fnv1a64};
+pub use subgraph::{Subgraph, subgraphs_of};
+pub use types::{
+    BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, NodeKind, Provenance, SceneGraph,
+};
+pub use vocab::{LabelKind, Vocabulary};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EdgeKind {
-    Affiliation,
-    Spatial,
-    Functional,
-}
+pub use crate::reasoning::RelationRequest;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EdgeRange {
-    Short,
-    Long,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Provenance {
-    Llm,
-    Vlm,
-    Geometry,
-    Rule,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BBox3 {
-    pub min: [f64; 3],
-    pub max: [f64; 3],
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraphNode {
-    pub id: String,
-    pub kind: NodeKind,
-    pub label: String,
-    pub confidence: f64,
-    pub position: [f64; 3],
-    pub bbox: BBox3,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraphEdge {
-    pub source: String,
-    pub target: String,
-    pub kind: EdgeKind,
-    pub relation: String,
-    pub range: EdgeRange,
-    pub provenance: Provenance,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SceneGraph {
-    pub session_id: String,
-    /// Increases by one whenever nodes or edges change.
-    pub version: u64,
-    pub nodes: Vec<GraphNode>,
-    pub edges: Vec<GraphEdge>,
+/// What the graph refuses.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GraphError {
+    #[error("invalid graph config: {0}")]
+    InvalidConfig(String),
+    #[error("invalid category vocabulary: {0}")]
+    Vocabulary(String),
+    #[error("no relation batch {0} is awaiting answers")]
+    UnknownBatch(u64),
 }

@@ -127,6 +127,8 @@ pub struct GoalCandidate {
 pub struct Timings {
     pub decode: f64,
     pub map: f64,
+    /// Scene-graph update and subgraph scoring.
+    pub graph: f64,
     pub plan: f64,
     pub total: f64,
 }

@@ -11,6 +11,6 @@ pub use decision::{
     Action, Decision, Explanation, GoalCandidate, Mode, SubgraphExplanation, Target, TargetKind,
     Timings,
 };
-pub use goal::{GoalObject, GoalTracker};
+pub use goal::{GoalObject, best_candidate};
 pub use navigator::{MapImage, NavParams, Navigator};
 pub use policy::{OptionError, Policy, Reasoner};

@@ -2,20 +2,24 @@
 //! It is synchronous and owned by exactly one actor, so it needs no locking.
 
 use super::decision::{
-    Action, Decision, Explanation, GoalCandidate, Mode, Target, TargetKind, Timings,
+    Action, Decision, Explanation, GoalCandidate, Mode, SubgraphExplanation, Target, TargetKind,
+    Timings,
 };
-use super::goal::GoalTracker;
+use super::goal::{GoalObject, best_candidate};
 use super::policy::Policy;
 use crate::geom::{Intrinsics, wrap_angle_rad};
-use crate::graph::{BBox3, GraphNode, NodeKind, SceneGraph};
+use crate::graph::{GraphConfig, OnlineGraph, SceneGraph};
 use crate::mapping::{
     self, Cell, CellRect, ControllerParams, DepthView, DistanceField, FmmWorkspace, Frontier,
     GridGeometry, GridSpec, IntegrateParams, Integrator, OccupancyGrid, StuckDetector, StuckParams,
     TraversableMask,
 };
-use crate::perception::{Frame, LiftParams, lift_detection};
+use crate::perception::{Frame, LiftParams};
+use crate::reasoning::Reasoner;
+use crate::reasoning::sgnav::{CotCache, SubgraphScore, context_support, frontier_score, nearest};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Everything a navigator needs, resolved from the session spec and the configuration.
@@ -42,6 +46,9 @@ pub struct NavParams {
     pub collision_threshold_m: f32,
     pub goal_min_observations: u32,
     pub goal_min_score: f32,
+    /// Re-perception: credibility needed (S_thres) within this many observations (N_max).
+    pub credibility_threshold: f32,
+    pub max_verify_observations: u32,
 }
 
 /// A rendered top-down map.
@@ -94,7 +101,21 @@ pub struct Navigator {
     last: Option<(PlanarPose, mapping::Action)>,
     target: Option<FrontierTarget>,
     blacklist: Vec<[f32; 2]>,
-    goals: GoalTracker,
+    graph: OnlineGraph,
+    reasoner: Arc<dyn Reasoner>,
+    /// The goal as the graph labels objects (synonyms folded).
+    goal_canonical: String,
+    /// Goal-labelled objects this frame, from the graph.
+    candidates: Vec<GoalObject>,
+    /// Candidates given up, with why.
+    rejected: Vec<(u32, String)>,
+    cot: CotCache,
+    scores: Vec<SubgraphScore>,
+    scores_version: Option<u64>,
+    /// Re-perception of a candidate: (object id, observations so far, credibility sum).
+    reperception: Option<(u32, u32, f32)>,
+    /// Candidates whose credibility reached the threshold.
+    believed: Vec<u32>,
     trajectory: Vec<[f32; 2]>,
     frontiers: Vec<[f32; 2]>,
     rng: ChaCha8Rng,
@@ -106,7 +127,8 @@ pub struct Navigator {
 }
 
 impl Navigator {
-    pub fn new(p: NavParams) -> Self {
+    /// Fails only on a broken built-in graph configuration.
+    pub fn new(p: NavParams, reasoner: Arc<dyn Reasoner>) -> Result<Self, String> {
         let look_around_left = if p.look_around {
             mapping::look_around_actions(p.turn_rad)
         } else {
@@ -116,7 +138,11 @@ impl Navigator {
             min_forward_progress_m: p.collision_threshold_m,
             forward_step_m: p.forward_step_m,
         });
-        Self {
+        let mut graph_cfg = GraphConfig::default();
+        graph_cfg.objects.lift = p.lift;
+        let graph = OnlineGraph::new(graph_cfg).map_err(|e| e.to_string())?;
+        let goal_canonical = graph.canonical_label(&p.goal_label);
+        Ok(Self {
             rng: ChaCha8Rng::seed_from_u64(p.seed),
             p,
             grid: None,
@@ -128,21 +154,40 @@ impl Navigator {
             last: None,
             target: None,
             blacklist: Vec::new(),
-            goals: GoalTracker::default(),
+            graph,
+            reasoner,
+            goal_canonical,
+            candidates: Vec::new(),
+            rejected: Vec::new(),
+            cot: CotCache::default(),
+            scores: Vec::new(),
+            scores_version: None,
+            reperception: None,
+            believed: Vec::new(),
             trajectory: Vec::new(),
             frontiers: Vec::new(),
             done: None,
             verify: None,
             approach: None,
-        }
+        })
     }
 
     pub fn graph_version(&self) -> u64 {
-        self.goals.version
+        self.graph.version()
     }
 
     pub fn graph_size(&self) -> (usize, usize) {
-        (self.goals.objects().len(), 0)
+        let s = self.graph.stats();
+        (s.nodes, s.edges)
+    }
+
+    /// Chains of thought run and answered from the cache, for metrics.
+    pub fn reasoning_counts(&self) -> (u64, u64) {
+        (self.cot.chains_run, self.cot.cache_hits)
+    }
+
+    fn uses_scene_graph(&self) -> bool {
+        matches!(self.p.policy, Policy::Sgnav | Policy::SgnavNoRp)
     }
 
     pub fn steps(&self) -> u64 {
@@ -169,8 +214,12 @@ impl Navigator {
         };
         let map_started = Instant::now();
         let map_ok = self.update_map(frame, pose);
-        self.observe_goals(frame);
         let map_ms = map_started.elapsed().as_secs_f64() * 1000.0;
+        let graph_started = Instant::now();
+        if map_ok.is_ok() {
+            self.update_graph(frame);
+        }
+        let graph_ms = graph_started.elapsed().as_secs_f64() * 1000.0;
         let plan_started = Instant::now();
         let mut decision = match map_ok {
             Ok(()) => self.decide(pose),
@@ -181,6 +230,7 @@ impl Navigator {
         decision.timings_ms = Timings {
             decode: 0.0,
             map: map_ms,
+            graph: graph_ms,
             plan: plan_started.elapsed().as_secs_f64() * 1000.0,
             total: 0.0,
         };
@@ -241,20 +291,33 @@ impl Navigator {
         Ok(())
     }
 
-    fn observe_goals(&mut self, frame: &Frame) {
-        let mut seen = Vec::new();
-        for det in &frame.detections {
-            if det.label != self.p.goal_label || det.score < self.p.goal_min_score {
-                continue;
-            }
-            let lifted =
-                lift_detection(det, &frame.depth, &self.p.camera, &frame.pose, &self.p.lift);
-            if !lifted.is_empty() {
-                seen.push((lifted, det.score, det.label.clone()));
-            }
-        }
-        if !seen.is_empty() {
-            self.goals.observe(&seen, self.step);
+    /// Fuses the frame into the scene graph (relations answered at once by the embedded
+    /// reasoner), refreshes the goal candidates, and re-scores changed subgraphs.
+    fn update_graph(&mut self, frame: &Frame) {
+        let Some(grid) = self.grid.as_ref() else {
+            return;
+        };
+        let reasoner = self.reasoner.as_ref();
+        self.graph
+            .update(frame, &self.p.camera, grid, self.step, reasoner);
+        self.graph.resolve_pending(reasoner);
+        let goal = &self.goal_canonical;
+        let min_score = self.p.goal_min_score;
+        let confirmed = self.graph.objects();
+        let unconfirmed = self.graph.unconfirmed_objects();
+        self.candidates = confirmed
+            .iter()
+            .map(|o| (o, true))
+            .chain(unconfirmed.iter().map(|o| (o, false)))
+            .filter(|(o, _)| &o.label == goal && o.confidence >= min_score)
+            .map(|(o, c)| GoalObject::from_view(o, c))
+            .collect();
+        if self.uses_scene_graph() && self.scores_version != Some(self.graph.version()) {
+            self.scores_version = Some(self.graph.version());
+            let subgraphs = self.graph.subgraphs();
+            self.scores = self
+                .cot
+                .score(self.reasoner.as_ref(), &subgraphs, &self.goal_canonical);
         }
     }
 
@@ -322,7 +385,7 @@ impl Navigator {
             ));
             return self.with_candidate(d, pose);
         }
-        let has_candidate = self.goals.best(pose.xy_m).is_some();
+        let has_candidate = self.best(pose.xy_m).is_some();
         if self.look_around_left > 0 && !has_candidate {
             self.look_around_left -= 1;
             let d = self.decision(
@@ -350,14 +413,46 @@ impl Navigator {
         self.with_candidate(d, pose)
     }
 
+    fn rejected_ids(&self) -> Vec<u32> {
+        self.rejected.iter().map(|(id, _)| *id).collect()
+    }
+
+    fn best(&self, xy: [f32; 2]) -> Option<&GoalObject> {
+        best_candidate(&self.candidates, &self.rejected_ids(), xy)
+    }
+
+    fn reject(&mut self, id: u32, reason: String) {
+        if !self.rejected.iter().any(|(r, _)| *r == id) {
+            self.rejected.push((id, reason));
+        }
+        if self.reperception.is_some_and(|(r, _, _)| r == id) {
+            self.reperception = None;
+        }
+    }
+
     fn with_candidate(&self, mut d: Decision, pose: PlanarPose) -> Decision {
-        if let Some(o) = self.goals.best(pose.xy_m) {
+        if let Some(o) = self.best(pose.xy_m) {
+            let (credibility, threshold, observations) = match self.p.policy {
+                Policy::Sgnav => {
+                    let (n, c) = match self.reperception {
+                        Some((id, n, c)) if id == o.id => (n, c),
+                        _ if self.believed.contains(&o.id) => (0, self.p.credibility_threshold),
+                        _ => (0, 0.0),
+                    };
+                    (f64::from(c), f64::from(self.p.credibility_threshold), n)
+                }
+                _ => (
+                    f64::from(o.observations),
+                    f64::from(self.p.goal_min_observations),
+                    o.observations,
+                ),
+            };
             d.goal_candidate = Some(GoalCandidate {
-                node_id: o.node_id(),
+                node_id: o.node_id.clone(),
                 label: o.label.clone(),
-                credibility: f64::from(o.observations),
-                threshold: f64::from(self.p.goal_min_observations),
-                observations: o.observations,
+                credibility,
+                threshold,
+                observations,
                 position: [f64::from(o.centroid_m[0]), f64::from(o.centroid_m[1])],
                 distance_m: f64::from(o.footprint_distance_m(pose.xy_m)),
             });
@@ -365,28 +460,86 @@ impl Navigator {
         d
     }
 
+    /// Re-perception (policy `sgnav`): every frame spent on a candidate is one observation;
+    /// a frame that sees it adds S_k = C_k · Σ_j P_sub_j / D_j. `Some(true)` once the sum
+    /// reaches S_thres, `None` when N_max observations did not get there (rejected).
+    fn reperceive(&mut self, obj: &GoalObject) -> Option<bool> {
+        if self.believed.contains(&obj.id) {
+            return Some(true);
+        }
+        let (n, credibility) = match self.reperception {
+            Some((id, n, c)) if id == obj.id => (n, c),
+            _ => (0, 0.0),
+        };
+        let n = n + 1;
+        let seen_now = obj.last_step == self.step;
+        let s_k = if seen_now {
+            obj.confidence
+                * context_support(
+                    &self.scores,
+                    [obj.centroid_m[0], obj.centroid_m[1]],
+                    &obj.node_id,
+                )
+        } else {
+            0.0
+        };
+        let credibility = credibility + s_k;
+        if credibility >= self.p.credibility_threshold {
+            self.believed.push(obj.id);
+            self.reperception = None;
+            return Some(true);
+        }
+        if n >= self.p.max_verify_observations {
+            self.reject(
+                obj.id,
+                format!(
+                    "credibility {credibility:.2} below {:.2} after {n} observations",
+                    self.p.credibility_threshold
+                ),
+            );
+            return None;
+        }
+        self.reperception = Some((obj.id, n, credibility));
+        Some(false)
+    }
+
     /// `None` when the candidate was just given up and the agent should explore instead.
     fn approach_goal(&mut self, pose: PlanarPose) -> Option<Decision> {
-        let obj = self.goals.best(pose.xy_m)?.clone();
+        let obj = self.best(pose.xy_m)?.clone();
         let dist_m = obj.footprint_distance_m(pose.xy_m);
         let stop_m =
             (self.p.success_distance_m - STOP_MARGIN_M).max(self.p.success_distance_m * 0.5);
-        let confirmed = obj.observations >= self.p.goal_min_observations;
+        let (confirmed, verifying) = if self.p.policy == Policy::Sgnav {
+            match self.reperceive(&obj) {
+                Some(believed) => (believed, !believed),
+                // Given up: explore on.
+                None => return None,
+            }
+        } else {
+            (obj.observations >= self.p.goal_min_observations, false)
+        };
         let target = Target {
             kind: TargetKind::Object,
             frontier_id: None,
-            node_id: Some(obj.node_id()),
+            node_id: Some(obj.node_id.clone()),
             position: Some([f64::from(obj.centroid_m[0]), f64::from(obj.centroid_m[1])]),
             distance_m: Some(f64::from(dist_m)),
-            score: Some(f64::from(obj.mean_score())),
+            score: Some(f64::from(obj.confidence)),
             reason: format!("{} seen {} times", obj.label, obj.observations),
         };
         if dist_m <= stop_m {
             if confirmed {
-                let reason = format!(
-                    "found {}: seen in {} frames, {:.2} m away",
-                    obj.label, obj.observations, dist_m
-                );
+                let reason = if self.p.policy == Policy::Sgnav {
+                    format!(
+                        "found {}: credibility reached {:.2} (scene context), {:.2} m away",
+                        obj.label, self.p.credibility_threshold, dist_m
+                    )
+                } else {
+                    format!(
+                        "found {}: seen in {} frames, {:.2} m away",
+                        obj.label, obj.observations, dist_m
+                    )
+                };
                 self.done = Some(reason.clone());
                 return Some(self.decision(Action::Stop, Mode::Done, target, Vec::new(), reason));
             }
@@ -398,8 +551,8 @@ impl Navigator {
                 _ => 0,
             };
             self.verify = Some((obj.id, waited));
-            if waited >= VERIFY_STEPS {
-                self.goals.reject(
+            if waited >= VERIFY_STEPS && !verifying {
+                self.reject(
                     obj.id,
                     format!("not seen again in {VERIFY_STEPS} steps at {:.2} m", dist_m),
                 );
@@ -419,10 +572,14 @@ impl Navigator {
                 Mode::Verify,
                 target,
                 Vec::new(),
-                format!(
-                    "re-observing {} ({} of {} sightings needed)",
-                    obj.label, obj.observations, self.p.goal_min_observations
-                ),
+                if verifying {
+                    format!("re-perceiving {}: accumulating credibility", obj.label)
+                } else {
+                    format!(
+                        "re-observing {} ({} of {} sightings needed)",
+                        obj.label, obj.observations, self.p.goal_min_observations
+                    )
+                },
             ));
         }
         // Approach progress watchdog.
@@ -438,7 +595,7 @@ impl Navigator {
         };
         self.approach = Some((obj.id, best, since));
         if since > APPROACH_PATIENCE_STEPS {
-            self.goals.reject(
+            self.reject(
                 obj.id,
                 format!("no progress toward it for {APPROACH_PATIENCE_STEPS} steps"),
             );
@@ -536,7 +693,7 @@ impl Navigator {
         });
         let (chosen, reason) = match kept {
             Some(c) => {
-                let reason = reason_for(self.p.policy, &c);
+                let reason = reason_for(self.p.policy, &c, &self.scores);
                 (c, reason)
             }
             None => {
@@ -549,11 +706,19 @@ impl Navigator {
                 } else {
                     far
                 };
+                let scene_graph = matches!(self.p.policy, Policy::Sgnav | Policy::SgnavNoRp)
+                    && !self.scores.is_empty();
                 let pick = match self.p.policy {
                     Policy::RandomFrontier => {
                         let i = self.rng.gen_range(0..pool.len());
                         pool.get(i).copied()
                     }
+                    // P_fro = Σ P_sub / D; ties (and an empty graph) fall back to distance.
+                    _ if scene_graph => pool.iter().copied().max_by(|a, b| {
+                        frontier_score(&self.scores, a.cell_m)
+                            .total_cmp(&frontier_score(&self.scores, b.cell_m))
+                            .then(b.distance_m.total_cmp(&a.distance_m))
+                    }),
                     _ => pool
                         .iter()
                         .copied()
@@ -562,7 +727,7 @@ impl Navigator {
                 let Some(pick) = pick.cloned() else {
                     return self.finish("no frontier could be chosen".to_string());
                 };
-                let reason = reason_for(self.p.policy, &pick);
+                let reason = reason_for(self.p.policy, &pick, &self.scores);
                 (pick, reason)
             }
         };
@@ -585,16 +750,45 @@ impl Navigator {
             );
         };
         let action = self.follow(pose, &path, None, self.controller().goal_radius_m);
+        let scene_graph = self.uses_scene_graph() && !self.scores.is_empty();
+        let score = if scene_graph {
+            f64::from(frontier_score(&self.scores, chosen.cell_m))
+        } else {
+            1.0 / f64::from(chosen.distance_m.max(0.05))
+        };
         let target = Target {
             kind: TargetKind::Frontier,
             frontier_id: Some(chosen.id),
             node_id: None,
             position: Some([f64::from(chosen.cell_m[0]), f64::from(chosen.cell_m[1])]),
             distance_m: Some(f64::from(chosen.distance_m)),
-            score: Some(1.0 / f64::from(chosen.distance_m.max(0.05))),
+            score: Some(score),
             reason: reason.clone(),
         };
-        self.decision(action, Mode::Explore, target, path, reason)
+        let mut d = self.decision(action, Mode::Explore, target, path, reason);
+        if scene_graph {
+            // The paper's explanation: the three subgraphs nearest the chosen frontier.
+            let near = nearest(&self.scores, chosen.cell_m, 3);
+            d.explanation.subgraphs = near
+                .iter()
+                .map(|s| SubgraphExplanation {
+                    center: s.center_label.clone(),
+                    nodes: s.nodes.clone(),
+                    edges: s.edges.clone(),
+                    distance_m: f64::from(s.distance_m),
+                    reason: s.reason.clone(),
+                })
+                .collect();
+            if let Some(first) = near.first() {
+                d.explanation.summary = format!(
+                    "{}. Nearest context: {} ({} subgraphs scored)",
+                    d.explanation.summary,
+                    first.reason,
+                    self.scores.len()
+                );
+            }
+        }
+        d
     }
 
     /// The next discrete action along `path`. Among the headings reachable by whole turns,
@@ -705,43 +899,21 @@ impl Navigator {
     }
 
     pub fn graph(&self, session_id: &str) -> SceneGraph {
-        let nodes = self
-            .goals
-            .objects()
-            .iter()
-            .map(|o| GraphNode {
-                id: o.node_id(),
-                kind: NodeKind::Object,
-                label: o.label.clone(),
-                confidence: f64::from(o.mean_score()),
-                position: o.centroid_m.map(f64::from),
-                bbox: BBox3 {
-                    min: o.min_m.map(f64::from),
-                    max: o.max_m.map(f64::from),
-                },
-            })
-            .collect();
-        SceneGraph {
-            session_id: session_id.to_string(),
-            version: self.goals.version,
-            nodes,
-            edges: Vec::new(),
-        }
+        self.graph.snapshot(session_id)
     }
 
     pub fn map_image(&self) -> MapImage {
-        let rejected: Vec<[f32; 2]> = self
-            .goals
-            .objects()
+        let rejected_ids = self.rejected_ids();
+        let (rejected, active): (Vec<&GoalObject>, Vec<&GoalObject>) = self
+            .candidates
             .iter()
-            .filter(|o| o.rejected.is_some())
+            .partition(|o| rejected_ids.contains(&o.id));
+        let rejected: Vec<[f32; 2]> = rejected
+            .iter()
             .map(|o| [o.centroid_m[0], o.centroid_m[1]])
             .collect();
-        let active: Vec<[f32; 2]> = self
-            .goals
-            .objects()
+        let active: Vec<[f32; 2]> = active
             .iter()
-            .filter(|o| o.rejected.is_none())
             .map(|o| [o.centroid_m[0], o.centroid_m[1]])
             .collect();
         super::map_render::render(
@@ -769,9 +941,14 @@ impl Decision {
     }
 }
 
-fn reason_for(policy: Policy, c: &Candidate) -> String {
+fn reason_for(policy: Policy, c: &Candidate, scores: &[SubgraphScore]) -> String {
     match policy {
         Policy::RandomFrontier => format!("random frontier, {:.1} m", c.distance_m),
+        Policy::Sgnav | Policy::SgnavNoRp if !scores.is_empty() => format!(
+            "frontier scored {:.2} by the scene graph, {:.1} m",
+            frontier_score(scores, c.cell_m),
+            c.distance_m
+        ),
         _ => format!("nearest frontier, {:.1} m", c.distance_m),
     }
 }

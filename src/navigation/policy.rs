@@ -43,7 +43,7 @@ pub enum OptionError {
 
 impl Policy {
     pub const ALL: &'static str = "sgnav, sgnav-no-rp, random-frontier, fbe";
-    pub const AVAILABLE: &'static str = "fbe, random-frontier";
+    pub const AVAILABLE: &'static str = "sgnav, sgnav-no-rp, random-frontier, fbe";
 
     /// Parses a known policy name (whether or not this build can run it yet).
     pub fn parse(s: &str) -> Result<Self, OptionError> {
@@ -60,17 +60,10 @@ impl Policy {
         }
     }
 
-    /// Rejects the scene-graph policies until the graph and reasoning land, so that a run
-    /// asking for them never silently measures something else.
+    /// Every policy runs in this build (the scene-graph ones with the embedded reasoner);
+    /// kept so a build without one refuses it instead of measuring something else.
     pub fn ensure_available(self) -> Result<Self, OptionError> {
-        match self {
-            Self::Fbe | Self::RandomFrontier => Ok(self),
-            Self::Sgnav | Self::SgnavNoRp => Err(OptionError::NotAvailable {
-                what: "policy",
-                value: self.as_str().to_string(),
-                available: Self::AVAILABLE,
-            }),
-        }
+        Ok(self)
     }
 
     pub fn as_str(self) -> &'static str {
@@ -131,18 +124,15 @@ mod tests {
             Policy::parse("astar"),
             Err(OptionError::Unknown { .. })
         ));
-        assert!(Policy::Sgnav.ensure_available().is_err());
-        assert!(Policy::Fbe.ensure_available().is_ok());
-        assert!(Reasoner::Llm.ensure_available().is_err());
-        let msg = Policy::Sgnav
+        assert!(Policy::Sgnav.ensure_available().is_ok());
+        assert!(Policy::SgnavNoRp.ensure_available().is_ok());
+        let msg = Reasoner::Llm
             .ensure_available()
             .err()
             .map(|e| e.to_string());
         assert_eq!(
             msg.as_deref(),
-            Some(
-                "policy \"sgnav\" is not available in this build yet; available now: fbe, random-frontier"
-            )
+            Some("reasoner \"llm\" is not available in this build yet; available now: embedded")
         );
     }
 }

@@ -9,6 +9,7 @@ use crate::graph::SceneGraph;
 use crate::metrics::{Metrics, OutcomeLabels};
 use crate::navigation::{Decision, MapImage, Mode, Navigator};
 use crate::perception::{self, Limits, PerceptionError, RawFrame};
+use crate::reasoning::{EmbeddedReasoner, Reasoner};
 use dashmap::DashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -68,6 +69,8 @@ pub enum CreateError {
     Spec(#[from] SpecError),
     #[error(transparent)]
     Session(#[from] SessionError),
+    #[error("{0}")]
+    Internal(String),
 }
 
 pub struct Registry {
@@ -75,6 +78,8 @@ pub struct Registry {
     cfg: Arc<Config>,
     metrics: Arc<Metrics>,
     limits: Limits,
+    /// Shared by every session: the embedded commonsense reasoner is read-only.
+    reasoner: Arc<dyn Reasoner>,
     draining: AtomicBool,
     /// Ends SSE and gRPC streams when draining starts.
     streams: CancellationToken,
@@ -84,15 +89,17 @@ pub struct Registry {
 }
 
 impl Registry {
-    pub fn new(cfg: Arc<Config>, metrics: Arc<Metrics>) -> Arc<Self> {
+    pub fn new(cfg: Arc<Config>, metrics: Arc<Metrics>) -> anyhow::Result<Arc<Self>> {
+        let reasoner: Arc<dyn Reasoner> = Arc::new(EmbeddedReasoner::builtin()?);
         let limits = Limits {
             max_detections: cfg.perception.max_detections,
             max_label_len: cfg.perception.max_label_len,
             min_detection_score: 0.0,
             max_image_pixels: cfg.perception.max_image_pixels,
         };
-        Arc::new(Self {
+        Ok(Arc::new(Self {
             sessions: DashMap::new(),
+            reasoner,
             cfg,
             metrics,
             limits,
@@ -100,7 +107,7 @@ impl Registry {
             streams: CancellationToken::new(),
             shutdown: CancellationToken::new(),
             tasks: TaskTracker::new(),
-        })
+        }))
     }
 
     pub fn config(&self) -> &Config {
@@ -183,7 +190,8 @@ impl Registry {
         let actor = Actor {
             id: id.clone(),
             spec: spec.clone(),
-            nav: Navigator::new(params),
+            nav: Navigator::new(params, self.reasoner.clone())
+                .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?,
             metrics: self.metrics.clone(),
             info: info_tx,
             events: events.clone(),

@@ -213,6 +213,8 @@ impl SessionSpec {
             collision_threshold_m: n.collision_threshold_m as f32,
             goal_min_observations: n.goal_min_observations,
             goal_min_score: n.goal_min_score as f32,
+            credibility_threshold: n.credibility_threshold as f32,
+            max_verify_observations: n.max_verify_observations,
         }
     }
 
@@ -426,7 +428,7 @@ mod tests {
         );
         let mut r = req();
         r.options = Some(OptionsRequest {
-            policy: Some("sgnav".into()),
+            reasoner: Some("llm".into()),
             ..Default::default()
         });
         let e = SessionSpec::resolve(&r, &Config::default()).unwrap_err();

@@ -47,6 +47,10 @@ pub struct Answer {
     pub mode: String,
     pub target_kind: String,
     pub summary: String,
+    /// The service's own per-stage times for this frame, milliseconds.
+    pub map_ms: f64,
+    pub plan_ms: f64,
+    pub total_ms: f64,
 }
 
 #[derive(Clone)]
@@ -256,6 +260,9 @@ impl EpisodeChannel {
                     mode: d.mode.as_str().to_string(),
                     target_kind: d.target.kind.as_str().to_string(),
                     summary: d.explanation.summary,
+                    map_ms: d.timings_ms.map,
+                    plan_ms: d.timings_ms.plan,
+                    total_ms: d.timings_ms.total,
                 })
             }
             Self::Grpc { id, tx, rx } => {
@@ -297,12 +304,18 @@ impl EpisodeChannel {
                     .map_err(|s| anyhow::anyhow!("navigate: {}: {}", s.code(), s.message()))?
                     .ok_or_else(|| anyhow::anyhow!("navigate stream ended"))?;
                 match resp.result {
-                    Some(pb::navigate_response::Result::Decision(d)) => Ok(Answer {
-                        action: d.action,
-                        mode: d.mode,
-                        target_kind: d.target.map(|t| t.kind).unwrap_or_default(),
-                        summary: d.explanation.map(|e| e.summary).unwrap_or_default(),
-                    }),
+                    Some(pb::navigate_response::Result::Decision(d)) => {
+                        let t = d.timings_ms.unwrap_or_default();
+                        Ok(Answer {
+                            action: d.action,
+                            mode: d.mode,
+                            target_kind: d.target.map(|t| t.kind).unwrap_or_default(),
+                            summary: d.explanation.map(|e| e.summary).unwrap_or_default(),
+                            map_ms: t.map,
+                            plan_ms: t.plan,
+                            total_ms: t.total,
+                        })
+                    }
                     Some(pb::navigate_response::Result::Problem(p)) => {
                         anyhow::bail!(
                             "frame {}: {} {}: {}",

@@ -29,6 +29,9 @@ pub struct EpisodeResult {
     pub end_reason: String,
     /// World `[x, y]` of every step, for plots.
     pub trajectory: Vec<[f64; 2]>,
+    /// `[map, plan, total]` milliseconds the service reported per frame (timing.json only:
+    /// wall times would break reproducibility of results.json).
+    pub service_ms: Vec<[f64; 3]>,
 }
 
 /// Success weighted by (normalised inverse) path length.

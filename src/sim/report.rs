@@ -351,12 +351,28 @@ pub fn write_all(
     let md = markdown(config, &aggs, wall_s);
     std::fs::write(dir.join("summary.md"), &md)?;
     let episodes = results.len();
+    let stage = |k: usize| {
+        let mut v: Vec<f64> = results
+            .iter()
+            .flat_map(|r| r.service_ms.iter().map(move |t| t[k]))
+            .collect();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        serde_json::json!({"p50_ms": at(0.5), "p95_ms": at(0.95), "max_ms": at(1.0)})
+    };
     std::fs::write(
         dir.join("timing.json"),
         serde_json::to_string_pretty(&serde_json::json!({
             "wall_s": wall_s,
             "episodes": episodes,
             "steps": results.iter().map(|r| u64::from(r.steps)).sum::<u64>(),
+            "service_map": stage(0),
+            "service_plan": stage(1),
+            "service_total": stage(2),
         }))?,
     )?;
     std::fs::write(dir.join("sr_by_category.svg"), sr_svg(&aggs))?;

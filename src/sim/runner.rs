@@ -512,6 +512,7 @@ fn finish(
             && o.last.as_ref().is_some_and(|a| a.target_kind == "object"),
         collisions: o.collisions,
         collided_with: o.hits,
+        service_ms: o.service_ms,
         service_errors: o.service_errors,
         end_reason: o.end_reason,
         trajectory: o.trajectory,
@@ -529,6 +530,8 @@ struct Outcome {
     trajectory: Vec<[f64; 2]>,
     last: Option<Answer>,
     hits: Vec<String>,
+    /// `[map, plan, total]` milliseconds the service reported, per frame.
+    service_ms: Vec<[f64; 3]>,
 }
 
 async fn run_episode(
@@ -565,6 +568,7 @@ async fn run_episode(
         trajectory: vec![ep.start_xy_m],
         last: None,
         hits: Vec::new(),
+        service_ms: Vec::new(),
     };
     let mut detector = NoisyDetector::new(sim.detector.clone(), ep.seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(ep.seed ^ 0x005e_ed0f_de97);
@@ -586,6 +590,8 @@ async fn run_episode(
             }
         };
         o.steps += 1;
+        o.service_ms
+            .push([answer.map_ms, answer.plan_ms, answer.total_ms]);
         if answer.action == "stop" {
             o.stop_called = true;
             o.end_reason = answer.summary.clone();
@@ -637,6 +643,7 @@ fn run_oracle(env: &HouseEnv, ep: &Episode, sim: &EpisodeSettings) -> EpisodeRes
         trajectory: vec![ep.start_xy_m],
         last: None,
         hits: Vec::new(),
+        service_ms: Vec::new(),
     };
     let Ok(mask) = BoolMask::new(
         env.grid.width,
@@ -801,6 +808,7 @@ mod tests {
             trajectory: vec![ep.start_xy_m],
             last: None,
             hits: Vec::new(),
+            service_ms: Vec::new(),
         };
         for a in script
             .iter()
@@ -851,11 +859,15 @@ mod tests {
             end_reason: String::new(),
             trajectory: vec![],
             hits: Vec::new(),
+            service_ms: Vec::new(),
             last: Some(Answer {
                 action: "stop".into(),
                 mode: "done".into(),
                 target_kind: "object".into(),
                 summary: String::new(),
+                map_ms: 0.0,
+                plan_ms: 0.0,
+                total_ms: 0.0,
             }),
         };
         for _ in 0..4 {
@@ -872,12 +884,12 @@ mod tests {
     }
 
     #[test]
-    fn unavailable_policies_are_rejected_up_front() {
-        let e = check_policies(&["fbe".into(), "sgnav".into()])
+    fn unknown_policies_are_rejected_up_front() {
+        let e = check_policies(&["fbe".into(), "astar".into()])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("not available"), "{e}");
+        assert!(e.contains("unknown policy"), "{e}");
         assert!(check_policies(&["teleport".into()]).is_err());
-        assert!(check_policies(&["fbe".into(), "random-frontier".into(), "oracle".into()]).is_ok());
+        assert!(check_policies(&["sgnav".into(), "sgnav-no-rp".into(), "oracle".into()]).is_ok());
     }
 }

@@ -1,0 +1,322 @@
+//! The web dashboard: its assets' headers, and an end-to-end run in a real headless
+//! Chromium (Debian's `/usr/bin/chromium`, driven by npm `playwright-core` from
+//! `tests/dashboard/node_modules`; `scripts/test.sh` installs both) against the real server
+//! while the synthetic room robot drives a session to the bed.
+//!
+//! The browser half is `tests/dashboard/e2e.mjs`. They talk over the script's stdin and
+//! stdout, one line each: the script says `READY` once the session page is live, the test
+//! drives the rest of the run and answers `LAST {summary, step, seq, received}`; the
+//! script checks the page, says `DELETE`, the test deletes the session and answers
+//! `DELETED`, and the script checks the closed banner. Screenshots land in `target/dashboard-screenshots/`.
+
+mod common;
+
+use common::world::{Robot, Room};
+use common::{TestServer, camera, create_session, frame_json};
+use serde_json::{Value, json};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+
+fn manifest_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn assets_are_served_with_their_types_and_cache_headers() {
+    let server = TestServer::start(|_| {}).await;
+    let client = reqwest::Client::new();
+    for (path, content_type) in [
+        ("/", "text/html; charset=utf-8"),
+        ("/assets/app.js", "text/javascript; charset=utf-8"),
+        ("/assets/style.css", "text/css; charset=utf-8"),
+    ] {
+        let resp = client.get(server.url(path)).send().await.expect("get");
+        assert_eq!(resp.status(), 200, "{path}");
+        let h = resp.headers().clone();
+        assert_eq!(h["content-type"], content_type, "{path}");
+        assert_eq!(h["cache-control"], "no-cache", "{path}");
+        assert_eq!(h["x-content-type-options"], "nosniff", "{path}");
+        let etag = h["etag"].to_str().expect("etag").to_string();
+        assert!(
+            etag.starts_with('"') && etag.ends_with('"'),
+            "{path}: {etag}"
+        );
+        let body = resp.text().await.expect("body");
+        assert!(!body.is_empty(), "{path}");
+        if path == "/" {
+            assert!(body.contains("/assets/app.js") && body.contains("/assets/style.css"));
+            let csp = h["content-security-policy"].to_str().expect("csp");
+            assert!(csp.contains("default-src 'none'"), "{csp}");
+        }
+        let again = client
+            .get(server.url(path))
+            .header("if-none-match", &etag)
+            .send()
+            .await
+            .expect("conditional get");
+        assert_eq!(again.status(), 304, "{path} revalidates");
+        assert_eq!(again.headers()["etag"].to_str().ok(), Some(etag.as_str()));
+    }
+    server.stop().await.expect("clean stop");
+}
+
+/// What both halves said, for the failure message.
+#[derive(Clone, Default)]
+struct Transcript(Arc<Mutex<Vec<String>>>);
+
+impl Transcript {
+    fn push(&self, line: String) {
+        if let Ok(mut v) = self.0.lock() {
+            v.push(line);
+        }
+    }
+    fn text(&self) -> String {
+        self.0.lock().map(|v| v.join("\n")).unwrap_or_default()
+    }
+}
+
+/// The browser script as a child process; killed if the test ends early.
+struct Script {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    lines: mpsc::UnboundedReceiver<String>,
+    log: Transcript,
+}
+
+impl Drop for Script {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+impl Script {
+    fn spawn(dir: &Path, base: &str, session: &str, shots: &Path) -> Self {
+        let mut child = Command::new("node")
+            .arg(dir.join("e2e.mjs"))
+            .arg(base)
+            .arg(session)
+            .arg(shots)
+            .current_dir(dir)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start `node` ({e}): install Node.js 20 or newer"));
+        let log = Transcript::default();
+        let (tx, lines) = mpsc::unbounded_channel();
+        if let Some(out) = child.stdout.take() {
+            let log = log.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    log.push(format!("[e2e] {line}"));
+                    let _ = tx.send(line);
+                }
+            });
+        }
+        if let Some(err) = child.stderr.take() {
+            let log = log.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(err).lines().map_while(Result::ok) {
+                    log.push(format!("[e2e stderr] {line}"));
+                }
+            });
+        }
+        let stdin = child.stdin.take();
+        Self {
+            child,
+            stdin,
+            lines,
+            log,
+        }
+    }
+
+    /// Waits for a line equal to `word`; fails with the transcript if the script exits or
+    /// says something else first, or after `timeout`.
+    async fn expect_line(&mut self, word: &str, timeout: Duration) {
+        match tokio::time::timeout(timeout, self.lines.recv()).await {
+            Ok(Some(line)) if line.trim() == word => {}
+            Ok(Some(line)) => panic!(
+                "dashboard e2e: expected {word}, got {line:?}\n{}",
+                self.finish_log()
+            ),
+            Ok(None) => panic!(
+                "dashboard e2e: the script ended before {word}\n{}",
+                self.finish_log()
+            ),
+            Err(_) => panic!(
+                "dashboard e2e: no {word} within {timeout:?}\n{}",
+                self.finish_log()
+            ),
+        }
+    }
+
+    fn send(&mut self, line: &str) {
+        self.log.push(format!("[test] {line}"));
+        let ok = self
+            .stdin
+            .as_mut()
+            .map(|s| writeln!(s, "{line}").and_then(|_| s.flush()).is_ok())
+            .unwrap_or(false);
+        assert!(ok, "cannot write to the e2e script\n{}", self.log.text());
+    }
+
+    /// Lets the reader threads drain what the script printed, then the transcript.
+    fn finish_log(&mut self) -> String {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        std::thread::sleep(Duration::from_millis(200));
+        self.log.text()
+    }
+
+    async fn wait(&mut self, timeout: Duration) -> std::process::ExitStatus {
+        let deadline = Instant::now() + timeout;
+        loop {
+            match self.child.try_wait() {
+                Ok(Some(status)) => {
+                    // Reader threads end at EOF; give them a moment to flush.
+                    tokio::time::sleep(Duration::from_millis(200)).await;
+                    return status;
+                }
+                Ok(None) if Instant::now() < deadline => {
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                Ok(None) => panic!(
+                    "dashboard e2e: the script did not exit within {timeout:?}\n{}",
+                    self.finish_log()
+                ),
+                Err(e) => panic!("dashboard e2e: wait failed: {e}\n{}", self.log.text()),
+            }
+        }
+    }
+}
+
+/// The robot and its session: posts a frame, applies the action.
+struct Drive {
+    client: reqwest::Client,
+    url: String,
+    room: Room,
+    robot: Robot,
+    seq: u64,
+    last: Value,
+}
+
+impl Drive {
+    async fn step(&mut self) -> &Value {
+        self.seq += 1;
+        let body = frame_json(self.seq, &self.robot, &self.room, &camera());
+        let resp = self
+            .client
+            .post(&self.url)
+            .json(&body)
+            .send()
+            .await
+            .expect("post frame");
+        assert_eq!(resp.status(), 200, "frame {}", self.seq);
+        let d: Value = resp.json().await.expect("decision json");
+        self.robot
+            .apply(d["action"].as_str().unwrap_or(""), &self.room);
+        self.last = d;
+        &self.last
+    }
+}
+
+fn prerequisites(dashboard_dir: &Path) {
+    let fix = "run `bash scripts/test.sh`, which installs what the dashboard test needs";
+    assert!(
+        Path::new(CHROMIUM).exists(),
+        "dashboard e2e: {CHROMIUM} is missing (Debian package `chromium`): {fix}"
+    );
+    assert!(
+        dashboard_dir
+            .join("node_modules/playwright-core/package.json")
+            .exists(),
+        "dashboard e2e: npm package playwright-core is missing from {}: {fix}",
+        dashboard_dir.join("node_modules").display()
+    );
+    let node = Command::new("node").arg("--version").output();
+    assert!(
+        node.as_ref().is_ok_and(|o| o.status.success()),
+        "dashboard e2e: `node` does not run ({node:?}): install Node.js 20 or newer"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dashboard_follows_a_session_in_a_real_browser() {
+    let dashboard_dir = manifest_dir().join("tests/dashboard");
+    prerequisites(&dashboard_dir);
+    let shots = manifest_dir().join("target/dashboard-screenshots");
+    let _ = std::fs::remove_dir_all(&shots);
+    std::fs::create_dir_all(&shots).expect("screenshot dir");
+
+    let server = TestServer::start(|_| {}).await;
+    let client = reqwest::Client::new();
+    let id = create_session(&client, &server, "bed", "fbe").await;
+    let mut drive = Drive {
+        client: client.clone(),
+        url: server.url(&format!("/v1/sessions/{id}/frames")),
+        room: Room::simple(),
+        robot: Robot::new([-2.2, -1.8], 0.0),
+        seq: 0,
+        last: Value::Null,
+    };
+    // Until the bed is seen, so the map and the graph have something to show.
+    while drive.last.get("goal_candidate").is_none() {
+        assert!(drive.seq < 80, "the bed is seen within 80 frames");
+        drive.step().await;
+    }
+    let seen_at = drive.seq;
+
+    let mut script = Script::spawn(&dashboard_dir, &server.base, &id, &shots);
+    script.expect_line("READY", Duration::from_secs(90)).await;
+
+    // The page is live: the rest of the run, at least a few decisions, until done.
+    loop {
+        let d = drive.step().await;
+        let done = d["mode"] == "done";
+        if (done && drive.seq >= seen_at + 3) || drive.seq >= 300 {
+            break;
+        }
+        // A robot's pace, so the page sees the run unfold.
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let last = drive.last.clone();
+    assert_eq!(last["mode"], "done", "the run ends at the bed: {last}");
+    let expected = json!({
+        "summary": last["explanation"]["summary"],
+        "step": last["step"],
+        "seq": last["seq"],
+        "received": drive.seq - seen_at,
+    });
+    script.send(&format!("LAST {expected}"));
+
+    script.expect_line("DELETE", Duration::from_secs(90)).await;
+    let resp = client
+        .delete(server.url(&format!("/v1/sessions/{id}")))
+        .send()
+        .await
+        .expect("delete");
+    assert_eq!(resp.status(), 204, "delete session");
+    script.send("DELETED");
+
+    let status = script.wait(Duration::from_secs(60)).await;
+    let log = script.log.text();
+    println!("{log}");
+    assert!(
+        status.success(),
+        "dashboard e2e failed ({status}); screenshots in {}\n{log}",
+        shots.display()
+    );
+    for name in ["session-1280x800.png", "session-400x800.png"] {
+        assert!(shots.join(name).exists(), "screenshot {name}");
+    }
+    server.stop().await.expect("clean stop");
+}
