@@ -292,8 +292,8 @@ components:
     Options:
       type: object
       properties:
-        policy: { type: string, enum: [fbe, random-frontier, sgnav-no-rp, sgnav], description: 'sgnav and sgnav-no-rp are answered 422 unsupported-option until the scene graph reasoning lands' }
-        reasoner: { type: string, enum: [embedded, llm] }
+        policy: { type: string, enum: [fbe, random-frontier, sgnav-no-rp, sgnav], description: 'fbe: nearest frontier; random-frontier: seeded random frontier; sgnav-no-rp: scene-graph frontier scores; sgnav: scene-graph scores and re-perception' }
+        reasoner: { type: string, enum: [embedded, llm], description: 'llm is answered 422 unsupported-option until the LLM pool lands' }
         seed: { type: integer, description: Seed for random-frontier }
         max_steps: { type: integer, description: 'Step budget (default 500); at the budget the decision is stop' }
         success_distance_m: { type: number, description: 'Stop within this top-down distance of a confirmed goal (default 1.0)' }

@@ -178,3 +178,40 @@ fn unknown_policies_are_refused_with_a_clear_message() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("unknown policy \"astar\""), "{err}");
 }
+
+#[test]
+fn graph_eval_scores_the_service_graph_against_ground_truth() {
+    let out = out_dir("graph-eval");
+    let procthor = metadata();
+    let cache = out_dir("graph-eval-cache");
+    let o = sgnav(&[
+        "sim",
+        "--suite",
+        "smoke",
+        "--graph-eval",
+        "--quiet",
+        "--max-steps",
+        "150",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--procthor",
+        procthor.to_str().expect("utf-8"),
+        "--cache-dir",
+        cache.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_slice(
+        &std::fs::read(out.join("graph_eval.json")).expect("graph_eval.json"),
+    )
+    .expect("json");
+    let houses = r["houses"].as_array().expect("houses");
+    assert_eq!(houses.len(), 2);
+    for h in houses {
+        assert!(h["object_nodes"].as_u64().unwrap_or(0) > 0, "{h}");
+        assert!(h["gt_objects"].as_u64().unwrap_or(0) > 0, "{h}");
+    }
+    // Nodes sit on real objects and most carry the right label.
+    assert_eq!(r["placement_precision"], 1.0, "{r}");
+    assert!(r["precision"].as_f64().unwrap_or(0.0) > 0.5, "{r}");
+    assert!(r["recall"].as_f64().unwrap_or(0.0) > 0.1, "{r}");
+}

@@ -1,3 +1,4 @@
+//! Compiled only under #[cfg(test)], from `mod.rs`.
 //! End-to-end tests of the online graph on rendered frames.
 
 use std::sync::Mutex;

@@ -191,6 +191,49 @@ impl NavClient {
         }
     }
 
+    /// The session's scene graph nodes as `(kind, label, position)`.
+    pub async fn graph_nodes(&self, id: &str) -> anyhow::Result<Vec<(String, String, [f64; 3])>> {
+        match self {
+            Self::Http { client, base } => {
+                let resp = client
+                    .get(format!("{base}/v1/sessions/{id}/graph"))
+                    .send()
+                    .await?;
+                if !resp.status().is_success() {
+                    anyhow::bail!("graph: {}", resp.status());
+                }
+                let g: crate::graph::SceneGraph = resp.json().await?;
+                Ok(g.nodes
+                    .into_iter()
+                    .map(|n| {
+                        let kind = serde_json::to_value(n.kind)
+                            .ok()
+                            .and_then(|v| v.as_str().map(str::to_string))
+                            .unwrap_or_default();
+                        (kind, n.label, n.position)
+                    })
+                    .collect())
+            }
+            Self::Grpc { client } => {
+                let g = client
+                    .clone()
+                    .get_graph(pb::GetGraphRequest {
+                        session_id: id.to_string(),
+                    })
+                    .await
+                    .map_err(|s| anyhow::anyhow!("graph: {}: {}", s.code(), s.message()))?
+                    .into_inner();
+                Ok(g.nodes
+                    .into_iter()
+                    .map(|n| {
+                        let p = n.position.unwrap_or_default();
+                        (n.kind, n.label, [p.x, p.y, p.z])
+                    })
+                    .collect())
+            }
+        }
+    }
+
     /// A per-episode channel: plain requests over HTTP, the `Navigate` stream over gRPC.
     pub async fn channel(&self, id: &str) -> anyhow::Result<EpisodeChannel> {
         match self {

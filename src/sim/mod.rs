@@ -13,6 +13,7 @@ pub use grid::GroundTruthGrid;
 pub use scene::{DoorGap, House, OrientedBox, Room, SceneError, SceneFile, SceneObject, Wall};
 pub mod client;
 pub mod episode;
+pub mod graph_eval;
 pub mod metrics;
 pub mod report;
 pub mod runner;

@@ -90,6 +90,10 @@ pub struct SimArgs {
     pub depth_noise: f32,
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
+    /// Instead of ObjectNav episodes: explore each house fully (a goal that is never there)
+    /// with `fbe` and score the service's scene graph against the house's objects.
+    #[arg(long)]
+    pub graph_eval: bool,
     /// Save the service's final map (map.png) of every episode whose id matches this prefix.
     #[arg(long)]
     pub save_maps: Option<String>,
@@ -277,6 +281,24 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
         }
     };
     let client = NavClient::connect(args.transport, &base).await?;
+    if args.graph_eval {
+        // Goal hallucinations would end the exploration early and are not what is measured.
+        let mut no_false_goals = detector.clone();
+        no_false_goals.false_positive_rate = 0.0;
+        let sim = Arc::new(sim_settings(&args, &no_false_goals));
+        let report = super::graph_eval::run(&client, &envs, &sim).await?;
+        std::fs::create_dir_all(&args.out)?;
+        std::fs::write(
+            args.out.join("graph_eval.json"),
+            serde_json::to_string_pretty(&report)?,
+        )?;
+        println!("{}", super::graph_eval::markdown(&report));
+        if let Some((tx, handle)) = own_server {
+            let _ = tx.send(());
+            handle.await??;
+        }
+        return Ok(());
+    }
 
     let jobs: Vec<(String, Arc<HouseEnv>, Episode)> = args
         .policies
@@ -295,17 +317,7 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
         started: Instant::now(),
     });
     let permits = Arc::new(tokio::sync::Semaphore::new(args.concurrency));
-    let sim = Arc::new(EpisodeSettings {
-        save_maps: args.save_maps.clone(),
-        out: Some(args.out.clone()),
-        width: args.width,
-        height: args.height,
-        hfov_deg: args.hfov_deg,
-        max_steps: args.max_steps,
-        success_m,
-        detector,
-        depth_noise: args.depth_noise,
-    });
+    let sim = Arc::new(sim_settings(&args, &detector));
     let mut tasks = Vec::new();
     for (policy, env, ep) in jobs {
         let permits = permits.clone();
@@ -341,6 +353,20 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
         println!("wrote {}", args.out.display());
     }
     Ok(())
+}
+
+fn sim_settings(args: &SimArgs, detector: &DetectorConfig) -> EpisodeSettings {
+    EpisodeSettings {
+        save_maps: args.save_maps.clone(),
+        out: Some(args.out.clone()),
+        width: args.width,
+        height: args.height,
+        hfov_deg: args.hfov_deg,
+        max_steps: args.max_steps,
+        success_m: args.success_distance_m,
+        detector: detector.clone(),
+        depth_noise: args.depth_noise,
+    }
 }
 
 pub struct EpisodeSettings {
@@ -541,6 +567,23 @@ async fn run_episode(
     policy: &str,
     sim: &Arc<EpisodeSettings>,
 ) -> anyhow::Result<EpisodeResult> {
+    run_episode_with(client, env, ep, policy, sim, false)
+        .await
+        .map(|(r, _)| r)
+}
+
+/// Graph nodes as `(kind, label, position)`.
+pub type GraphNodes = Vec<(String, String, [f64; 3])>;
+
+/// Plays one episode; with `want_graph`, also returns the service's final graph nodes.
+pub(crate) async fn run_episode_with(
+    client: &NavClient,
+    env: Arc<HouseEnv>,
+    ep: Episode,
+    policy: &str,
+    sim: &Arc<EpisodeSettings>,
+    want_graph: bool,
+) -> anyhow::Result<(EpisodeResult, Option<GraphNodes>)> {
     let id = client
         .create_session(&SessionParams {
             goal: &ep.goal,
@@ -620,8 +663,13 @@ async fn run_episode(
             );
         }
     }
+    let graph = if want_graph {
+        Some(client.graph_nodes(&id).await?)
+    } else {
+        None
+    };
     client.delete_session(&id).await;
-    Ok(finish(&env, &ep, policy, sim, o))
+    Ok((finish(&env, &ep, policy, sim, o), graph))
 }
 
 /// Knows where the goal is (sim-only): follows the ground-truth geodesic to the nearest goal
