@@ -325,6 +325,7 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
 fn graph_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut scene =
         crate::graph::bench_support::bench_scene(200, 10).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let seeded = scene.graph.stats();
     let mut ms = Vec::new();
     let mut detections = 0;
     for i in 0..args.frames {
@@ -338,14 +339,14 @@ fn graph_bench(args: &BenchArgs) -> anyhow::Result<()> {
     );
     let stats = scene.graph.stats();
     println!(
-        "graph: {} objects, {} edges; reasoner requests {} ({} relation batches for {} pairs, {} room-type questions): {:.3} relation requests per confirmed object",
+        "graph: {} objects, {} edges; confirming all 200 at once asked {} pairs in {} batched relation requests ({:.1} pairs per request, chunk 32); the {} re-observation frames after it asked {} more",
         stats.objects,
         stats.edges,
-        stats.reasoner_requests,
-        stats.relation_requests,
-        stats.pairs_asked,
-        stats.room_type_requests,
-        stats.relation_requests as f64 / stats.objects.max(1) as f64
+        seeded.pairs_asked,
+        seeded.relation_requests,
+        seeded.pairs_asked as f64 / seeded.relation_requests.max(1) as f64,
+        args.frames,
+        stats.relation_requests - seeded.relation_requests
     );
     Ok(())
 }

@@ -16,6 +16,10 @@ pub struct Config {
     pub agent: AgentConfig,
     pub navigation: NavigationConfig,
     pub perception: PerceptionConfig,
+    /// The online scene graph (objects, groups, rooms, edges); e.g.
+    /// `[graph.groups] extra_related_pairs = [["desk", "lamp"]]` extends the paper's
+    /// related-category dictionary.
+    pub graph: crate::graph::GraphConfig,
     pub log: LogConfig,
 }
 
@@ -330,6 +334,9 @@ impl Config {
                 self.server.listen
             ));
         }
+        if let Err(e) = crate::graph::OnlineGraph::new(self.graph.clone()) {
+            bad.push(format!("graph: {e}"));
+        }
         if bad.is_empty() {
             Ok(())
         } else {
@@ -377,6 +384,22 @@ mod tests {
             let err = Config::load(None).err().ok_or("should fail")?.to_string();
             assert!(err.contains("map.cell_m"), "{err}");
             assert!(err.contains("navigation.policy"), "{err}");
+            Ok(())
+        });
+    }
+
+    #[test]
+    fn graph_dictionary_extends_through_config() {
+        figment::Jail::expect_with(|jail| {
+            jail.create_file(
+                "sgnav.toml",
+                "[graph.groups]\nextra_related_pairs = [[\"desk\", \"lamp\"]]\n",
+            )?;
+            let c = Config::load(Some(Path::new("sgnav.toml"))).map_err(|e| e.to_string())?;
+            assert_eq!(
+                c.graph.groups.extra_related_pairs,
+                vec![("desk".to_string(), "lamp".to_string())]
+            );
             Ok(())
         });
     }

@@ -49,6 +49,7 @@ pub struct NavParams {
     /// Re-perception: credibility needed (S_thres) within this many observations (N_max).
     pub credibility_threshold: f32,
     pub max_verify_observations: u32,
+    pub graph: GraphConfig,
 }
 
 /// A rendered top-down map.
@@ -138,7 +139,7 @@ impl Navigator {
             min_forward_progress_m: p.collision_threshold_m,
             forward_step_m: p.forward_step_m,
         });
-        let mut graph_cfg = GraphConfig::default();
+        let mut graph_cfg = p.graph.clone();
         graph_cfg.objects.lift = p.lift;
         let graph = OnlineGraph::new(graph_cfg).map_err(|e| e.to_string())?;
         let goal_canonical = graph.canonical_label(&p.goal_label);

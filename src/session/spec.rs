@@ -215,6 +215,7 @@ impl SessionSpec {
             goal_min_score: n.goal_min_score as f32,
             credibility_threshold: n.credibility_threshold as f32,
             max_verify_observations: n.max_verify_observations,
+            graph: cfg.graph.clone(),
         }
     }
 

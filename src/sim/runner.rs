@@ -545,6 +545,28 @@ fn finish(
     }
 }
 
+impl Outcome {
+    /// At the episode's start pose, nothing done yet.
+    fn start(ep: &Episode, max_steps: u32) -> Self {
+        Self {
+            agent: Agent {
+                xy: ep.start_xy_m,
+                yaw: ep.start_yaw_rad,
+            },
+            steps: 0,
+            path_m: 0.0,
+            stop_called: false,
+            collisions: 0,
+            service_errors: 0,
+            end_reason: format!("step budget of {max_steps} used"),
+            trajectory: vec![ep.start_xy_m],
+            last: None,
+            hits: Vec::new(),
+            service_ms: Vec::new(),
+        }
+    }
+}
+
 struct Outcome {
     agent: Agent,
     steps: u32,
@@ -597,22 +619,7 @@ pub(crate) async fn run_episode_with(
         })
         .await?;
     let mut channel: EpisodeChannel = client.channel(&id).await?;
-    let mut o = Outcome {
-        agent: Agent {
-            xy: ep.start_xy_m,
-            yaw: ep.start_yaw_rad,
-        },
-        steps: 0,
-        path_m: 0.0,
-        stop_called: false,
-        collisions: 0,
-        service_errors: 0,
-        end_reason: format!("step budget of {} used", sim.max_steps),
-        trajectory: vec![ep.start_xy_m],
-        last: None,
-        hits: Vec::new(),
-        service_ms: Vec::new(),
-    };
+    let mut o = Outcome::start(&ep, sim.max_steps);
     let mut detector = NoisyDetector::new(sim.detector.clone(), ep.seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(ep.seed ^ 0x005e_ed0f_de97);
     for seq in 1..=u64::from(sim.max_steps) {
@@ -677,22 +684,7 @@ pub(crate) async fn run_episode_with(
 /// can reach under this action model and success criterion.
 fn run_oracle(env: &HouseEnv, ep: &Episode, sim: &EpisodeSettings) -> EpisodeResult {
     let viewpoints = env.viewpoints(&ep.goal, sim.success_m - 0.15);
-    let mut o = Outcome {
-        agent: Agent {
-            xy: ep.start_xy_m,
-            yaw: ep.start_yaw_rad,
-        },
-        steps: 0,
-        path_m: 0.0,
-        stop_called: false,
-        collisions: 0,
-        service_errors: 0,
-        end_reason: format!("step budget of {} used", sim.max_steps),
-        trajectory: vec![ep.start_xy_m],
-        last: None,
-        hits: Vec::new(),
-        service_ms: Vec::new(),
-    };
+    let mut o = Outcome::start(ep, sim.max_steps);
     let Ok(mask) = BoolMask::new(
         env.grid.width,
         env.grid.height,
