@@ -335,7 +335,7 @@ components:
         success_distance_m: { type: number }
     Session:
       type: object
-      required: [session_id, goal, goal_label, camera, agent, options, state, step, frames, mode, created_at_s]
+      required: [session_id, goal, goal_label, camera, agent, options, state, step, frames, mode, created_at_s, reasoning]
       properties:
         session_id: { type: string }
         goal: { type: string }
@@ -351,6 +351,23 @@ components:
         created_at_s: { type: number, description: Unix time }
         last_decision_at_s: { type: [number, 'null'] }
         error: { type: [string, 'null'] }
+        reasoning: { $ref: '#/components/schemas/ReasoningStats' }
+    ReasoningStats:
+      type: object
+      required: [llm_calls, chains_run, cache_hits]
+      properties:
+        llm_calls: { type: integer, description: Requests sent to an LLM endpoint (0 with the embedded reasoner) }
+        chains_run: { type: integer, description: Subgraph chains of thought answered by the reasoner }
+        cache_hits: { type: integer, description: Subgraph chains of thought answered from the signature cache }
+        cache_hit_rate: { type: [number, 'null'] }
+    FrontierInfo:
+      type: object
+      required: [id, position, distance_m, score]
+      properties:
+        id: { type: integer }
+        position: { $ref: '#/components/schemas/Point2' }
+        distance_m: { type: number, description: Geodesic distance from the agent }
+        score: { type: number, description: 'sgnav policies: Σ P_sub / D; others: 1 / distance' }
     Pose:
       type: object
       required: [position, orientation]
@@ -475,7 +492,7 @@ components:
         total: { type: number }
     Decision:
       type: object
-      required: [seq, step, action, waypoint, path, mode, target, explanation, timings_ms]
+      required: [seq, step, action, waypoint, path, mode, target, explanation, frontiers, timings_ms]
       properties:
         seq: { type: integer }
         step: { type: integer }
@@ -491,6 +508,9 @@ components:
         target: { $ref: '#/components/schemas/Target' }
         explanation: { $ref: '#/components/schemas/Explanation' }
         goal_candidate: { $ref: '#/components/schemas/GoalCandidate' }
+        frontiers:
+          type: array
+          items: { $ref: '#/components/schemas/FrontierInfo' }
         timings_ms: { $ref: '#/components/schemas/Timings' }
     Vec3:
       type: array

@@ -142,6 +142,13 @@ async fn explores_a_room_without_collisions_until_no_frontier_is_left() {
     for d in &run.decisions {
         if d["mode"] == "explore" {
             assert_eq!(d["target"]["kind"], "frontier");
+            // The chosen frontier is one of the reachable, scored ones the decision lists.
+            let frontiers = d["frontiers"].as_array().expect("frontiers");
+            let chosen = frontiers
+                .iter()
+                .find(|f| f["position"] == d["target"]["position"]);
+            let chosen = chosen.expect("target among the frontiers");
+            assert!(chosen["score"].as_f64().unwrap_or(0.0) > 0.0, "{chosen}");
             assert!(
                 d["explanation"]["summary"]
                     .as_str()

@@ -82,6 +82,7 @@ async fn responses_carry_the_required_fields() {
     assert_has(&spec, "ResolvedCamera", &session["camera"]);
     assert_has(&spec, "ResolvedAgent", &session["agent"]);
     assert_has(&spec, "ResolvedOptions", &session["options"]);
+    assert_has(&spec, "ReasoningStats", &session["reasoning"]);
     let room = Room::simple();
     let mut robot = Robot::new([-2.2, -1.8], 0.0);
     let mut last = Value::Null;
@@ -99,6 +100,9 @@ async fn responses_carry_the_required_fields() {
         assert_has(&spec, "Target", &d["target"]);
         assert_has(&spec, "Explanation", &d["explanation"]);
         assert_has(&spec, "Timings", &d["timings_ms"]);
+        for f in d["frontiers"].as_array().expect("frontiers") {
+            assert_has(&spec, "FrontierInfo", f);
+        }
         if d.get("goal_candidate").is_some() {
             assert_has(&spec, "GoalCandidate", &d["goal_candidate"]);
         }

@@ -73,6 +73,9 @@ pub fn session(i: &SessionInfo) -> pb::Session {
         last_decision_at_s: i.last_decision_at_s,
         error: i.error.clone(),
         frames: i.frames,
+        llm_calls: i.reasoning.llm_calls,
+        reasoning_chains: i.reasoning.chains_run,
+        reasoning_cache_hits: i.reasoning.cache_hits,
     }
 }
 
@@ -176,6 +179,16 @@ pub fn decision(d: &Decision) -> pb::Decision {
             total: d.timings_ms.total,
             graph: d.timings_ms.graph,
         }),
+        frontiers: d
+            .frontiers
+            .iter()
+            .map(|f| pb::FrontierInfo {
+                id: f.id,
+                position: Some(point2(f.position)),
+                distance_m: f.distance_m,
+                score: f.score,
+            })
+            .collect(),
     }
 }
 

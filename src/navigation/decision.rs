@@ -123,6 +123,17 @@ pub struct GoalCandidate {
     pub distance_m: f64,
 }
 
+/// A frontier the planner could reach this frame, with the score it was ranked by
+/// (SG-Nav's Σ P_sub / D, or 1 / distance for the distance-only policies).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrontierInfo {
+    pub id: u32,
+    /// World `[x, y]` of the frontier cell the agent would drive to.
+    pub position: [f64; 2],
+    pub distance_m: f64,
+    pub score: f64,
+}
+
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Timings {
     pub decode: f64,
@@ -148,5 +159,8 @@ pub struct Decision {
     pub explanation: Explanation,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal_candidate: Option<GoalCandidate>,
+    /// Reachable frontiers and their scores when exploring (empty otherwise).
+    #[serde(default)]
+    pub frontiers: Vec<FrontierInfo>,
     pub timings_ms: Timings,
 }

@@ -8,8 +8,8 @@ mod navigator;
 mod policy;
 
 pub use decision::{
-    Action, Decision, Explanation, GoalCandidate, Mode, SubgraphExplanation, Target, TargetKind,
-    Timings,
+    Action, Decision, Explanation, FrontierInfo, GoalCandidate, Mode, SubgraphExplanation, Target,
+    TargetKind, Timings,
 };
 pub use goal::{GoalObject, best_candidate};
 pub use navigator::{MapImage, NavParams, Navigator};

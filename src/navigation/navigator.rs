@@ -2,8 +2,8 @@
 //! It is synchronous and owned by exactly one actor, so it needs no locking.
 
 use super::decision::{
-    Action, Decision, Explanation, GoalCandidate, Mode, SubgraphExplanation, Target, TargetKind,
-    Timings,
+    Action, Decision, Explanation, FrontierInfo, GoalCandidate, Mode, SubgraphExplanation, Target,
+    TargetKind, Timings,
 };
 use super::goal::{GoalObject, best_candidate};
 use super::policy::Policy;
@@ -361,6 +361,7 @@ impl Navigator {
                 subgraphs: Vec::new(),
             },
             goal_candidate: None,
+            frontiers: Vec::new(),
             timings_ms: Timings::default(),
         }
     }
@@ -767,6 +768,19 @@ impl Navigator {
             reason: reason.clone(),
         };
         let mut d = self.decision(action, Mode::Explore, target, path, reason);
+        d.frontiers = candidates
+            .iter()
+            .map(|c| FrontierInfo {
+                id: c.id,
+                position: [f64::from(c.cell_m[0]), f64::from(c.cell_m[1])],
+                distance_m: f64::from(c.distance_m),
+                score: if scene_graph {
+                    f64::from(frontier_score(&self.scores, c.cell_m))
+                } else {
+                    1.0 / f64::from(c.distance_m.max(0.05))
+                },
+            })
+            .collect();
         if scene_graph {
             // The paper's explanation: the three subgraphs nearest the chosen frontier.
             let near = nearest(&self.scores, chosen.cell_m, 3);

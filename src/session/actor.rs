@@ -71,6 +71,20 @@ pub struct SessionInfo {
     pub created_at_s: f64,
     pub last_decision_at_s: Option<f64>,
     pub error: Option<String>,
+    pub reasoning: ReasoningStats,
+}
+
+/// Reasoner traffic of one session, for operators and the dashboard.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ReasoningStats {
+    /// Requests sent to an LLM endpoint (zero with the embedded reasoner).
+    pub llm_calls: u64,
+    /// Subgraph chains of thought answered by the reasoner.
+    pub chains_run: u64,
+    /// Subgraph chains of thought answered from the signature cache.
+    pub cache_hits: u64,
+    /// `cache_hits / (chains_run + cache_hits)`; absent before the first scoring.
+    pub cache_hit_rate: Option<f64>,
 }
 
 /// Pushed to `GET /v1/sessions/{id}/events` subscribers.
@@ -268,7 +282,12 @@ impl Actor {
         self.last = Some((decision.seq, decision.clone()));
         let now = unix_now_s();
         let (step, mode, seq) = (decision.step, decision.mode, decision.seq);
+        let (chains_run, cache_hits) = self.nav.reasoning_counts();
         self.info.send_modify(|i| {
+            i.reasoning.chains_run = chains_run;
+            i.reasoning.cache_hits = cache_hits;
+            let asked = chains_run + cache_hits;
+            i.reasoning.cache_hit_rate = (asked > 0).then(|| cache_hits as f64 / asked as f64);
             i.step = step;
             i.frames += 1;
             i.mode = mode;

@@ -7,7 +7,7 @@ pub mod spec;
 
 pub use actor::{
     FAULT_INJECTION_PANIC_LABEL, FAULT_INJECTION_STALL_LABEL, FAULT_INJECTION_STALL_MS,
-    SessionEvent, SessionInfo, SessionState,
+    ReasoningStats, SessionEvent, SessionInfo, SessionState,
 };
 pub use error::SessionError;
 pub use registry::{Admission, CreateError, FrameError, Registry, SessionHandle};

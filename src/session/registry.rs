@@ -182,6 +182,7 @@ impl Registry {
             created_at_s: unix_now_s(),
             last_decision_at_s: None,
             error: None,
+            reasoning: Default::default(),
         };
         let (tx, rx) = mpsc::channel(self.cfg.session.mailbox_capacity);
         let (info_tx, info_rx) = watch::channel(info.clone());

@@ -119,7 +119,13 @@ try {
   const cells = await page.locator(`${row} td`).allInnerTexts();
   log(`sessions row: ${cells.join(' | ')}`);
   check(cells[1] === 'bed', `the row's goal is "bed", got "${cells[1]}"`);
-  check(cells[7] === '—' && cells[8] === '—', `LLM calls and cache hit rate show "—", got "${cells[7]}", "${cells[8]}"`);
+  const info = await (await fetch(`${base}/v1/sessions/${encodeURIComponent(sessionId)}`)).json();
+  const rate = info.reasoning?.cache_hit_rate;
+  const wantRate = typeof rate === 'number' ? `${(100 * rate).toFixed(0)}%` : '—';
+  check(
+    cells[7] === String(info.reasoning?.llm_calls) && cells[8] === wantRate,
+    `LLM calls and cache hit rate show the API's ${info.reasoning?.llm_calls} and ${wantRate}, got "${cells[7]}", "${cells[8]}"`,
+  );
   await page.screenshot({ path: join(shotDir, 'sessions-1280x800.png') });
   await page.setViewportSize({ width: 400, height: 800 });
   await page.screenshot({ path: join(shotDir, 'sessions-400x800.png') });

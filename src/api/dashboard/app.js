@@ -68,6 +68,8 @@
   const DASH = '—';
   const isNum = (x) => typeof x === 'number' && Number.isFinite(x);
   const fmt = (x, digits = 2) => (isNum(x) ? x.toFixed(digits) : DASH);
+  const fmtCount = (x) => (isNum(x) ? String(x) : DASH);
+  const fmtRate = (x) => (isNum(x) ? `${(100 * x).toFixed(0)}%` : DASH);
   const fmtPoint = (p) => (Array.isArray(p) && p.every(isNum) ? `(${p.map((v) => v.toFixed(2)).join(', ')}) m` : DASH);
   const shortId = (id) => (id.length > 10 ? `${id.slice(0, 8)}…` : id);
 
@@ -255,9 +257,8 @@
         c[5].textContent = s.frames ?? DASH;
         c[6].textContent = fmtAgo(s.last_decision_at_s);
         c[6].title = fmtClock(s.last_decision_at_s);
-        // Not exposed by the API yet: never invent numbers.
-        c[7].textContent = DASH;
-        c[8].textContent = DASH;
+        c[7].textContent = fmtCount(s.reasoning?.llm_calls);
+        c[8].textContent = fmtRate(s.reasoning?.cache_hit_rate);
         if (tbody.children[i] !== tr) tbody.insertBefore(tr, tbody.children[i] || null);
       });
       for (const [id, tr] of rows) {
@@ -390,8 +391,8 @@
         ['steps', i.step ?? DASH, 'step'],
         ['frames', i.frames ?? DASH, 'frames'],
         ['last decision', isNum(i.last_decision_at_s) ? `${fmtClock(i.last_decision_at_s)} (${fmtAgo(i.last_decision_at_s)})` : DASH, 'last_decision'],
-        ['LLM calls', DASH, 'llm_calls'],
-        ['cache hit rate', DASH, 'cache_hit_rate'],
+        ['LLM calls', fmtCount(i.reasoning?.llm_calls), 'llm_calls'],
+        ['cache hit rate', fmtRate(i.reasoning?.cache_hit_rate), 'cache_hit_rate'],
       ]);
     }
 
@@ -724,6 +725,9 @@
         target: validPoint(d?.target?.position) ? toPx(d.target.position) : null,
         goal: validPoint(d?.goal_candidate?.position) ? toPx(d.goal_candidate.position) : null,
         agent: validPoint(d?.path?.[0]) ? toPx(d.path[0]) : null,
+        frontiers: (Array.isArray(d?.frontiers) ? d.frontiers : [])
+          .filter((f) => validPoint(f?.position) && isNum(f?.score))
+          .map((f) => ({ px: toPx(f.position), score: f.score, id: f.id, distance: f.distance_m })),
       };
     }
 
@@ -773,13 +777,30 @@
       clear(overlay);
       const m = st.map;
       if (!m) return;
-      const points = m.placed ? overlayPoints() : { traj: [], path: [], target: null, goal: null, agent: null };
+      const points = m.placed ? overlayPoints() : { traj: [], path: [], target: null, goal: null, agent: null, frontiers: [] };
       const roi = layoutMap(points);
       overlay.setAttribute('viewBox', `0 0 ${m.w} ${m.h}`);
       overlay.setAttribute('preserveAspectRatio', 'none');
       if (!m.placed) return;
       const u = roi.w / 100; // one percent of the visible width
       const line = (pts, cls) => svg('polyline', { class: cls, points: pts.map((p) => `${p[0].toFixed(2)},${p[1].toFixed(2)}`).join(' '), 'vector-effect': 'non-scaling-stroke' });
+      if (points.frontiers.length) {
+        // Coloured by score within this decision, blue (low) to red (high), as in the paper.
+        const scores = points.frontiers.map((f) => f.score);
+        const lo = Math.min(...scores);
+        const hi = Math.max(...scores);
+        for (const f of points.frontiers) {
+          const t = hi > lo ? (f.score - lo) / (hi - lo) : 1;
+          const hue = Math.round(240 * (1 - t));
+          overlay.append(
+            svg(
+              'circle',
+              { class: 'ov-frontier', 'data-frontier-id': f.id, cx: f.px[0], cy: f.px[1], r: 1.3 * u, fill: `hsl(${hue} 85% 50%)`, 'vector-effect': 'non-scaling-stroke' },
+              svg('title', { text: `frontier ${f.id}: score ${f.score.toFixed(3)}, ${isNum(f.distance) ? f.distance.toFixed(1) : '?'} m` }),
+            ),
+          );
+        }
+      }
       if (points.traj.length > 1) overlay.append(line(points.traj, 'ov-traj'));
       if (points.path.length > 1) overlay.append(line(points.path, 'ov-path'));
       if (points.target) {
