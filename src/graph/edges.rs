@@ -84,6 +84,8 @@ pub(crate) struct Context<'a> {
     pub room_of: &'a BTreeMap<u32, u32>,
     pub map: Option<&'a RoomMap>,
     pub cfg: &'a EdgeConfig,
+    /// Who answered the relation questions (an LLM, or the embedded knowledge: rule).
+    pub relation_provenance: Provenance,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -304,7 +306,13 @@ impl EdgeStore {
             provenance,
         };
         if self.covisible(ans.source, ans.target) {
-            let (relation, provenance) = judge_short(a, b, ans.relation.as_deref(), ctx.cfg)?;
+            let (relation, provenance) = judge_short(
+                a,
+                b,
+                ans.relation.as_deref(),
+                ctx.cfg,
+                ctx.relation_provenance,
+            )?;
             Some(record(relation, EdgeRange::Short, provenance))
         } else {
             let relation = ans.relation.clone()?;
@@ -315,7 +323,7 @@ impl EdgeStore {
             if judge(&relation, g) == Verdict::Contradicted {
                 return None;
             }
-            Some(record(relation, EdgeRange::Long, Provenance::Llm))
+            Some(record(relation, EdgeRange::Long, ctx.relation_provenance))
         }
     }
 }
@@ -343,12 +351,13 @@ pub(crate) fn judge_short(
     b: &ObjectTrack,
     relation: Option<&str>,
     cfg: &EdgeConfig,
+    answered_by: Provenance,
 ) -> Option<(String, Provenance)> {
     let g = box_relation(&aabb(a), &aabb(b), cfg);
     if let Some(r) = relation
         && judge(r, g) != Verdict::Contradicted
     {
-        return Some((r.to_string(), Provenance::Llm));
+        return Some((r.to_string(), answered_by));
     }
     match g {
         BoxRelation::Far => None,
@@ -481,6 +490,7 @@ mod tests {
             room_of: &room_of,
             map: Some(&map),
             cfg: &cfg,
+            relation_provenance: Provenance::Llm,
         };
         check_long(objects.get(1).unwrap(), objects.get(2).unwrap(), &ctx)
     }
@@ -525,6 +535,7 @@ mod tests {
             room_of: &none,
             map: None,
             cfg: &cfg,
+            relation_provenance: Provenance::Llm,
         };
         assert_eq!(
             check_long(objects.get(1).unwrap(), objects.get(2).unwrap(), &ctx),

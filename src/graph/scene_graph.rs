@@ -137,6 +137,8 @@ pub struct OnlineGraph {
     segmented_area_m2: Option<f32>,
     room_type_requests: u64,
     version: u64,
+    /// Provenance recorded on edges whose relation a reasoner proposed.
+    relation_provenance: Provenance,
 }
 
 impl OnlineGraph {
@@ -164,6 +166,7 @@ impl OnlineGraph {
             votes: VecDeque::new(),
             segmented_area_m2: None,
             room_type_requests: 0,
+            relation_provenance: Provenance::Llm,
             version: 0,
         })
     }
@@ -385,6 +388,7 @@ impl OnlineGraph {
     /// Takes every pending batch, answers it with `reasoner` and applies it: the whole loop
     /// for the embedded reasoner. Returns the number of batches answered.
     pub fn resolve_pending(&mut self, reasoner: &dyn Reasoner) -> usize {
+        self.relation_provenance = reasoner.provenance();
         let batches = self.take_pending_relation_requests();
         let mut done = 0;
         for b in batches {
@@ -644,6 +648,7 @@ impl OnlineGraph {
             room_of: &self.room_of,
             map: self.rooms.as_ref(),
             cfg: &self.cfg.edges,
+            relation_provenance: self.relation_provenance,
         };
         let mut changed = false;
         for &p in pairs {

@@ -54,6 +54,11 @@ impl EmbeddedReasoner {
 }
 
 impl Reasoner for EmbeddedReasoner {
+    /// Answers come from the hand-written knowledge base, not a language model.
+    fn provenance(&self) -> crate::graph::Provenance {
+        crate::graph::Provenance::Rule
+    }
+
     fn relations(&self, pairs: &[(String, String)]) -> Vec<Option<String>> {
         pairs.iter().map(|(a, b)| self.relation(a, b)).collect()
     }

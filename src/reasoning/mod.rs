@@ -40,4 +40,8 @@ pub trait Reasoner: Send + Sync {
     fn distance_m(&self, object: &str, goal: &str) -> f32;
     /// Prior in [0, 1] that a room of this type holds the goal.
     fn room_prior(&self, room_type: &str, goal: &str) -> f32;
+    /// What edges proposed by this reasoner record as their provenance.
+    fn provenance(&self) -> crate::graph::Provenance {
+        crate::graph::Provenance::Llm
+    }
 }
