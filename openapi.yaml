@@ -532,6 +532,16 @@ components:
           properties:
             min: { $ref: '#/components/schemas/Vec3' }
             max: { $ref: '#/components/schemas/Vec3' }
+        observations: { type: integer, description: 'Objects only: frames the object was seen in' }
+        label_histogram:
+          type: array
+          description: 'Objects only: detected labels and their counts, most frequent first'
+          items:
+            type: object
+            required: [label, count]
+            properties:
+              label: { type: string }
+              count: { type: integer }
     GraphEdge:
       type: object
       required: [source, target, kind, relation, range, provenance]

@@ -224,6 +224,15 @@ pub fn graph(g: &SceneGraph) -> pb::SceneGraph {
                     min: Some(vec3(n.bbox.min)),
                     max: Some(vec3(n.bbox.max)),
                 }),
+                observations: n.observations,
+                label_histogram: n
+                    .label_histogram
+                    .iter()
+                    .map(|l| pb::LabelCount {
+                        label: l.label.clone(),
+                        count: l.count,
+                    })
+                    .collect(),
             })
             .collect(),
         edges: g

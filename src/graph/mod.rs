@@ -32,7 +32,7 @@ pub use scene_graph::{GraphStats, OnlineGraph, RoomView, UpdateReport};
 pub use signature::{Fnv1a, fnv1a64};
 pub use subgraph::{Subgraph, subgraphs_of};
 pub use types::{
-    BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, NodeKind, Provenance, SceneGraph,
+    BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,
 };
 pub use vocab::{LabelKind, Vocabulary};
 

@@ -87,6 +87,19 @@ struct LabelStat {
     score_sum: f32,
 }
 
+impl ObjectTrack {
+    /// Detected labels with their counts, most frequent first (ties by label).
+    pub fn label_histogram(&self) -> Vec<(String, u32)> {
+        let mut v: Vec<(String, u32)> = self
+            .labels
+            .iter()
+            .map(|(l, s)| (l.clone(), s.count))
+            .collect();
+        v.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+        v
+    }
+}
+
 #[derive(Debug, Clone)]
 pub(crate) struct ObjectTrack {
     pub id: u32,

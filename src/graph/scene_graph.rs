@@ -20,7 +20,7 @@ use super::rooms::{RoomMap, RoomRegion, segment_rooms};
 use super::signature::Fnv1a;
 use super::subgraph::{Subgraph, subgraphs_of};
 use super::types::{
-    BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, NodeKind, Provenance, SceneGraph,
+    BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,
 };
 use super::vocab::{LabelKind, Vocabulary};
 use crate::geom::Intrinsics;
@@ -489,6 +489,8 @@ impl OnlineGraph {
                     min: [f64::from(reg.min_xy_m[0]), f64::from(reg.min_xy_m[1]), 0.0],
                     max: [f64::from(reg.max_xy_m[0]), f64::from(reg.max_xy_m[1]), h],
                 },
+                observations: None,
+                label_histogram: Vec::new(),
             });
         }
         for g in &self.groups {
@@ -522,6 +524,8 @@ impl OnlineGraph {
                 confidence: conf,
                 position: pos,
                 bbox: BBox3 { min: lo, max: hi },
+                observations: None,
+                label_histogram: Vec::new(),
             });
         }
         for t in self.objects.confirmed() {
@@ -809,6 +813,12 @@ fn object_node(t: &ObjectTrack) -> GraphNode {
             min: t.aabb_min_m.map(f64::from),
             max: t.aabb_max_m.map(f64::from),
         },
+        observations: Some(t.observations),
+        label_histogram: t
+            .label_histogram()
+            .into_iter()
+            .map(|(label, count)| LabelCount { label, count })
+            .collect(),
     }
 }
 

@@ -48,6 +48,18 @@ pub struct GraphNode {
     pub confidence: f64,
     pub position: [f64; 3],
     pub bbox: BBox3,
+    /// Objects only: frames the object was seen in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observations: Option<u32>,
+    /// Objects only: how often each label was detected on it, most frequent first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub label_histogram: Vec<LabelCount>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LabelCount {
+    pub label: String,
+    pub count: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

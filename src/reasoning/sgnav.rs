@@ -238,6 +238,8 @@ mod tests {
                 min: [xy[0] - 0.3, xy[1] - 0.3, 0.0],
                 max: [xy[0] + 0.3, xy[1] + 0.3, 1.0],
             },
+            observations: None,
+            label_histogram: Vec::new(),
         }
     }
 

@@ -206,6 +206,11 @@ try {
   await waitFor(page, `details of node ${node.id}`, (label) => document.querySelector('#node-details .node-label')?.textContent === label, node.label);
   const details = await page.locator('#node-details').innerText();
   check(details.includes(node.kind) && details.includes(node.id), `#node-details names the kind and id: ${details}`);
+  if (node.kind === 'object') {
+    const top = node.label_histogram?.[0];
+    check(!!top && details.includes(`${top.label} ×${top.count}`), `#node-details shows the label histogram ${JSON.stringify(node.label_histogram)}: ${details}`);
+    check(details.includes(String(node.observations)), `#node-details shows ${node.observations} observations: ${details}`);
+  }
 
   // 7. Readable at 1280x800 and 400x800 (no sideways scrolling on the narrow one).
   await page.evaluate(() => window.scrollTo(0, 0));

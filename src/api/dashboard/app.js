@@ -1049,6 +1049,14 @@
         ['id', n.id, 'id'],
         ['kind', n.kind, 'kind'],
         ['confidence', fmt(n.confidence), 'confidence'],
+        ['observations', fmtCount(n.observations), 'observations'],
+        [
+          'labels',
+          Array.isArray(n.label_histogram) && n.label_histogram.length
+            ? n.label_histogram.map((l) => `${l.label} ×${l.count}`).join(', ')
+            : DASH,
+          'label_histogram',
+        ],
         ['position', fmtPoint(n.position), 'position'],
         ['bbox min', fmtPoint(min), 'bbox_min'],
         ['bbox max', fmtPoint(max), 'bbox_max'],
