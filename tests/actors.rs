@@ -82,14 +82,7 @@ async fn full_mailbox_is_429_with_retry_after_and_nothing_acknowledged_is_lost()
     let d2: Value = second.json().await.expect("decision");
     assert_eq!(d2["seq"], 2);
     // Everything acknowledged was processed: two frames, in order.
-    let info: Value = client
-        .get(server.url(&format!("/v1/sessions/{id}")))
-        .send()
-        .await
-        .expect("get")
-        .json()
-        .await
-        .expect("info");
+    let info: Value = server.get_json(&format!("/v1/sessions/{id}")).await;
     assert_eq!(info["frames"], 2);
     assert_eq!(info["last_seq"], 2);
     // The refused frame can be sent again once there is room.
@@ -125,14 +118,7 @@ async fn a_panicking_session_fails_alone() {
     );
 
     // The failed session says so and refuses further frames; the other one carries on.
-    let info: Value = client
-        .get(server.url(&format!("/v1/sessions/{bad}")))
-        .send()
-        .await
-        .expect("get")
-        .json()
-        .await
-        .expect("info");
+    let info: Value = server.get_json(&format!("/v1/sessions/{bad}")).await;
     assert_eq!(info["state"], "failed");
     assert!(
         info["error"]
@@ -147,14 +133,7 @@ async fn a_panicking_session_fails_alone() {
             200
         );
     }
-    let metrics = client
-        .get(server.url("/metrics"))
-        .send()
-        .await
-        .expect("metrics")
-        .text()
-        .await
-        .expect("text");
+    let metrics = server.get_text("/metrics").await;
     assert!(metrics.contains("sgnav_actor_panics_total 1"), "{metrics}");
     // A new session works as usual.
     let fresh = create_session(&client, &server, "chair", "fbe").await;
@@ -197,23 +176,9 @@ async fn idle_sessions_close_and_deleted_sessions_are_gone() {
         }
     }
     assert!(gone, "idle session closed");
-    let list: Value = client
-        .get(server.url("/v1/sessions"))
-        .send()
-        .await
-        .expect("list")
-        .json()
-        .await
-        .expect("json");
+    let list: Value = server.get_json("/v1/sessions").await;
     assert_eq!(list["sessions"].as_array().map(Vec::len), Some(0));
-    let metrics = client
-        .get(server.url("/metrics"))
-        .send()
-        .await
-        .expect("metrics")
-        .text()
-        .await
-        .expect("text");
+    let metrics = server.get_text("/metrics").await;
     assert!(
         metrics.contains("sgnav_sessions_closed_total{outcome=\"idle\"} 1"),
         "{metrics}"

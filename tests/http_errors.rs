@@ -233,27 +233,14 @@ async fn bad_frames_get_typed_problems_and_other_sessions_keep_working() {
         (409, "urn:sgnav:problem:stale-sequence")
     );
     let info: Value = f
-        .client
-        .get(f.server.url(&format!("/v1/sessions/{}", f.victim)))
-        .send()
-        .await
-        .expect("get")
-        .json()
-        .await
-        .expect("info");
+        .server
+        .get_json(&format!("/v1/sessions/{}", f.victim))
+        .await;
     assert_eq!(info["frames"], 1, "only the one good frame was processed");
     f.bystander_ok(next()).await;
 
     // Rejections are counted by problem type.
-    let metrics = f
-        .client
-        .get(f.server.url("/metrics"))
-        .send()
-        .await
-        .expect("metrics")
-        .text()
-        .await
-        .expect("text");
+    let metrics = f.server.get_text("/metrics").await;
     assert!(
         metrics
             .contains("sgnav_rejected_inputs_total{problem=\"invalid-input\",transport=\"http\"}"),

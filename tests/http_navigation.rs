@@ -211,14 +211,7 @@ async fn a_goal_detection_leads_to_approach_then_stop_near_it() {
     assert_eq!(candidate["label"], "bed");
     assert!(candidate["observations"].as_u64().unwrap_or(0) >= 2);
 
-    let graph: Value = client
-        .get(server.url(&format!("/v1/sessions/{id}/graph")))
-        .send()
-        .await
-        .expect("graph")
-        .json()
-        .await
-        .expect("graph json");
+    let graph: Value = server.get_json(&format!("/v1/sessions/{id}/graph")).await;
     assert!(graph["version"].as_u64().unwrap_or(0) >= 1);
     let nodes = graph["nodes"].as_array().expect("nodes");
     assert!(
@@ -234,14 +227,7 @@ async fn a_goal_detection_leads_to_approach_then_stop_near_it() {
         assert!(ids.contains(&e["target"].as_str().unwrap_or("")), "{e}");
     }
 
-    let info: Value = client
-        .get(server.url(&format!("/v1/sessions/{id}")))
-        .send()
-        .await
-        .expect("get")
-        .json()
-        .await
-        .expect("info");
+    let info: Value = server.get_json(&format!("/v1/sessions/{id}")).await;
     assert_eq!(info["mode"], "done");
     assert_eq!(info["frames"].as_u64(), Some(run.decisions.len() as u64));
     server.stop().await.expect("clean stop");

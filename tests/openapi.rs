@@ -70,14 +70,7 @@ async fn responses_carry_the_required_fields() {
     let server = TestServer::start(|_| {}).await;
     let client = reqwest::Client::new();
     let id = create_session(&client, &server, "bed", "fbe").await;
-    let session: Value = client
-        .get(server.url(&format!("/v1/sessions/{id}")))
-        .send()
-        .await
-        .expect("get")
-        .json()
-        .await
-        .expect("json");
+    let session: Value = server.get_json(&format!("/v1/sessions/{id}")).await;
     assert_has(&spec, "Session", &session);
     assert_has(&spec, "ResolvedCamera", &session["camera"]);
     assert_has(&spec, "ResolvedAgent", &session["agent"]);
@@ -116,35 +109,14 @@ async fn responses_carry_the_required_fields() {
         last.get("goal_candidate").is_some(),
         "the bed was seen within 60 frames"
     );
-    let graph: Value = client
-        .get(server.url(&format!("/v1/sessions/{id}/graph")))
-        .send()
-        .await
-        .expect("graph")
-        .json()
-        .await
-        .expect("json");
+    let graph: Value = server.get_json(&format!("/v1/sessions/{id}/graph")).await;
     assert_has(&spec, "SceneGraph", &graph);
     for n in graph["nodes"].as_array().expect("nodes") {
         assert_has(&spec, "GraphNode", n);
     }
-    let health: Value = client
-        .get(server.url("/healthz"))
-        .send()
-        .await
-        .expect("h")
-        .json()
-        .await
-        .expect("json");
+    let health: Value = server.get_json("/healthz").await;
     assert_has(&spec, "Health", &health);
-    let problem: Value = client
-        .get(server.url("/v1/sessions/nope"))
-        .send()
-        .await
-        .expect("p")
-        .json()
-        .await
-        .expect("json");
+    let problem: Value = server.get_json("/v1/sessions/nope").await;
     assert_has(&spec, "Problem", &problem);
     server.stop().await.expect("clean stop");
 }

@@ -251,18 +251,11 @@ fn episode_svg(env: &HouseEnv, r: &EpisodeResult) -> String {
         r.steps
     );
     for room in &env.house.rooms {
-        let pts: Vec<String> = room
-            .floor_polygon_m
-            .iter()
-            .map(|p| {
-                let (x, y) = px(*p);
-                format!("{x:.1},{y:.1}")
-            })
-            .collect();
+        let pts = svg_points(room.floor_polygon_m.iter().copied(), &px);
         let _ = writeln!(
             s,
             "<polygon points=\"{}\" fill=\"#f4f1ea\" stroke=\"none\"/>",
-            pts.join(" ")
+            pts
         );
     }
     for wall in &env.house.walls {
@@ -271,46 +264,27 @@ fn episode_svg(env: &HouseEnv, r: &EpisodeResult) -> String {
                 continue;
             }
             let corners = box_corners(&b);
-            let pts: Vec<String> = corners
-                .iter()
-                .map(|p| {
-                    let (x, y) = px(*p);
-                    format!("{x:.1},{y:.1}")
-                })
-                .collect();
-            let _ = writeln!(s, "<polygon points=\"{}\" fill=\"#333\"/>", pts.join(" "));
+            let pts = svg_points(corners.iter().copied(), &px);
+            let _ = writeln!(s, "<polygon points=\"{}\" fill=\"#333\"/>", pts);
         }
     }
     for o in &env.house.objects {
         let b = o.as_box();
         let is_goal = o.category == r.episode.goal;
-        let pts: Vec<String> = box_corners(&b)
-            .iter()
-            .map(|p| {
-                let (x, y) = px(*p);
-                format!("{x:.1},{y:.1}")
-            })
-            .collect();
+        let pts = svg_points(box_corners(&b).iter().copied(), &px);
         let _ = writeln!(
             s,
             "<polygon points=\"{}\" fill=\"{}\" stroke=\"#888\" stroke-width=\"0.5\"><title>{}</title></polygon>",
-            pts.join(" "),
+            pts,
             if is_goal { "#f39c12" } else { "#c8c8c8" },
             o.category
         );
     }
-    let pts: Vec<String> = r
-        .trajectory
-        .iter()
-        .map(|p| {
-            let (x, y) = px(*p);
-            format!("{x:.1},{y:.1}")
-        })
-        .collect();
+    let pts = svg_points(r.trajectory.iter().copied(), &px);
     let _ = writeln!(
         s,
         "<polyline points=\"{}\" fill=\"none\" stroke=\"#2c6fdb\" stroke-width=\"2\"/>",
-        pts.join(" ")
+        pts
     );
     let (sx, sy) = px(r.episode.start_xy_m);
     let _ = writeln!(
@@ -327,6 +301,20 @@ fn episode_svg(env: &HouseEnv, r: &EpisodeResult) -> String {
     }
     s.push_str("</svg>\n");
     s
+}
+
+/// `x,y x,y ...` in pixels, for SVG `points` attributes.
+fn svg_points(
+    points: impl Iterator<Item = [f64; 2]>,
+    px: &impl Fn([f64; 2]) -> (f64, f64),
+) -> String {
+    points
+        .map(|p| {
+            let (x, y) = px(p);
+            format!("{x:.1},{y:.1}")
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn box_corners(b: &super::scene::OrientedBox) -> [[f64; 2]; 4] {
