@@ -160,6 +160,16 @@ paths:
             text/event-stream:
               schema: { type: string }
         '404': { $ref: '#/components/responses/Problem' }
+  /v1/llm:
+    get:
+      operationId: llmStatus
+      summary: The shared LLM pool (endpoints, breakers, queue, caches, per-session counters)
+      responses:
+        '200':
+          description: Pool status; only `enabled` when no llm.endpoints are configured
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/LlmStatus' }
   /healthz:
     get:
       operationId: healthz
@@ -293,10 +303,11 @@ components:
       type: object
       properties:
         policy: { type: string, enum: [fbe, random-frontier, sgnav-no-rp, sgnav], description: 'fbe: nearest frontier; random-frontier: seeded random frontier; sgnav-no-rp: scene-graph frontier scores; sgnav: scene-graph scores and re-perception' }
-        reasoner: { type: string, enum: [embedded, llm], description: 'llm is answered 422 unsupported-option until the LLM pool lands' }
+        reasoner: { type: string, enum: [embedded, llm], description: 'embedded: built-in commonsense tables (default); llm: the shared LLM pool (422 unsupported-option when no llm.endpoints are configured), with the embedded reasoner standing in for answers not back by the decision deadline' }
         seed: { type: integer, description: Seed for random-frontier }
         max_steps: { type: integer, description: 'Step budget (default 500); at the budget the decision is stop' }
         success_distance_m: { type: number, description: 'Stop within this top-down distance of a confirmed goal (default 1.0)' }
+        sync_llm: { type: boolean, description: 'With reasoner llm: each frame waits for all of its LLM answers (up to llm.sync_timeout_ms) instead of deciding at llm.decision_deadline_ms; for reproducible evaluation (default false)' }
     CreateSessionRequest:
       type: object
       required: [goal, camera]
@@ -326,13 +337,14 @@ components:
         camera_height_m: { type: number }
     ResolvedOptions:
       type: object
-      required: [policy, reasoner, seed, max_steps, success_distance_m]
+      required: [policy, reasoner, seed, max_steps, success_distance_m, sync_llm]
       properties:
         policy: { type: string }
         reasoner: { type: string }
         seed: { type: integer }
         max_steps: { type: integer }
         success_distance_m: { type: number }
+        sync_llm: { type: boolean }
     Session:
       type: object
       required: [session_id, goal, goal_label, camera, agent, options, state, step, frames, mode, created_at_s, reasoning]
@@ -352,11 +364,77 @@ components:
         last_decision_at_s: { type: [number, 'null'] }
         error: { type: [string, 'null'] }
         reasoning: { $ref: '#/components/schemas/ReasoningStats' }
+    LlmStatus:
+      type: object
+      required: [enabled]
+      properties:
+        enabled: { type: boolean }
+        template_version: { type: string, description: 'Version of the prompt templates (part of every exact-cache key)' }
+        requests_sent: { type: integer, description: HTTP requests sent to endpoints (retries included) }
+        endpoints:
+          type: array
+          items:
+            type: object
+            required: [name, base_url, model, dialect, breaker, in_flight, max_concurrent, requests, failures]
+            properties:
+              name: { type: string }
+              base_url: { type: string }
+              model: { type: string }
+              dialect: { type: string, enum: [json_schema, json_object, none] }
+              breaker: { type: string, enum: [closed, open, half_open] }
+              in_flight: { type: integer }
+              max_concurrent: { type: integer }
+              requests: { type: integer }
+              failures: { type: integer }
+        queue:
+          type: object
+          required: [decision, edge, capacity, per_session]
+          properties:
+            decision: { type: integer, description: Decision-path questions waiting }
+            edge: { type: integer, description: Edge-relation questions waiting }
+            capacity: { type: integer }
+            per_session: { type: integer }
+        caches:
+          type: object
+          required: [category, exact, unanswerable]
+          properties:
+            category: { $ref: '#/components/schemas/CacheCounts' }
+            exact: { $ref: '#/components/schemas/CacheCounts' }
+            unanswerable: { type: integer, description: Questions whose replies were invalid twice; answered by the embedded reasoner }
+        sessions:
+          type: array
+          items:
+            type: object
+            required: [session_id, submitted, cache_hits, joined_in_flight, dispatched, answered, failed, fallbacks, max_waited_dispatches, max_queue_wait_ms]
+            properties:
+              session_id: { type: string }
+              submitted: { type: integer }
+              cache_hits: { type: integer }
+              joined_in_flight: { type: integer, description: Questions that joined an identical one in flight (single-flight) }
+              dispatched: { type: integer }
+              answered: { type: integer }
+              failed: { type: integer }
+              fallbacks: { type: integer }
+              max_waited_dispatches: { type: integer, description: 'Most questions (of any session) dispatched while one of this session''s waited: the fairness measure' }
+              max_queue_wait_ms: { type: number }
+    CacheCounts:
+      type: object
+      required: [entries, hits, misses]
+      properties:
+        entries: { type: integer }
+        hits: { type: integer }
+        misses: { type: integer }
     ReasoningStats:
       type: object
-      required: [llm_calls, chains_run, cache_hits]
+      required: [llm_calls, llm_questions, llm_answered, llm_cache_hits, llm_failed, llm_fallbacks, uncached_protocol_requests, chains_run, cache_hits]
       properties:
-        llm_calls: { type: integer, description: Requests sent to an LLM endpoint (0 with the embedded reasoner) }
+        llm_calls: { type: integer, description: 'Questions the LLM pool dispatched to an endpoint for this session (0 with the embedded reasoner); edge pairs merged into one prompt count one each' }
+        llm_questions: { type: integer, description: Questions asked of the LLM pool, however answered }
+        llm_answered: { type: integer, description: 'Questions answered by the LLM (request, cache or shared in-flight request)' }
+        llm_cache_hits: { type: integer, description: Questions answered at once from the pool cache (shared by all sessions) }
+        llm_failed: { type: integer, description: 'Questions that failed: deadline, breaker open, endpoint error, invalid reply' }
+        llm_fallbacks: { type: integer, description: 'Answers the embedded reasoner gave in the LLM''s place: a question failed, or a decision used a stand-in score because the LLM''s answer was not back by the deadline' }
+        uncached_protocol_requests: { type: integer, description: 'Requests the paper''s per-step uncached protocol would have sent so far (one per object pair, four per subgraph and one per room at every step)' }
         chains_run: { type: integer, description: Subgraph chains of thought answered by the reasoner }
         cache_hits: { type: integer, description: Subgraph chains of thought answered from the signature cache }
         cache_hit_rate: { type: [number, 'null'] }
@@ -454,13 +532,14 @@ components:
         reason: { type: string }
     SubgraphExplanation:
       type: object
-      required: [center, nodes, edges, distance_m, reason]
+      required: [center, nodes, edges, distance_m, reason, provenance]
       properties:
         center: { type: string }
         nodes: { type: array, items: { type: string } }
         edges: { type: array, items: { type: string } }
         distance_m: { type: number }
         reason: { type: string }
+        provenance: { type: string, enum: [llm, rule], description: 'Who answered the chain of thought; rule also while the embedded reasoner stands in for an LLM answer not back yet' }
     Explanation:
       type: object
       required: [summary, subgraphs]
@@ -482,12 +561,13 @@ components:
         distance_m: { type: number, description: Top-down distance from the agent to the object footprint }
     Timings:
       type: object
-      required: [decode, map, graph, plan, total]
+      required: [decode, map, graph, reason, plan, total]
       description: Milliseconds per stage
       properties:
         decode: { type: number }
         map: { type: number }
-        graph: { type: number, description: Scene-graph update and subgraph scoring }
+        graph: { type: number, description: Scene-graph fusion }
+        reason: { type: number, description: 'Landing reasoner answers and scoring subgraphs, including any wait for the LLM (bounded by llm.decision_deadline_ms unless the session set sync_llm)' }
         plan: { type: number }
         total: { type: number }
     Decision:

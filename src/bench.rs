@@ -82,6 +82,21 @@ pub struct BenchArgs {
     /// Side of the explored square for the large-map planning measurement.
     #[arg(long, default_value_t = 20.0)]
     pub explored_side_m: f32,
+    /// With --llm-url: measure batched versus per-pair edge prompts and LLM requests per
+    /// episode against that endpoint, instead of the in-process stages and load runs.
+    #[command(flatten)]
+    pub llm: crate::sim::runner::LlmEndpointArgs,
+    /// Object pairs per batched edge prompt.
+    #[arg(long, default_value_t = 16)]
+    pub llm_batch_pairs: usize,
+    /// Single-pair prompts sent per (m, n) cell before extrapolating.
+    #[arg(long, default_value_t = 12)]
+    pub llm_pair_sample: usize,
+    /// Simulator suite for the requests-per-episode measurement (`none` to skip).
+    #[arg(long, default_value = "smoke")]
+    pub llm_episodes: String,
+    #[arg(long, default_value_t = 150)]
+    pub llm_max_steps: u32,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -562,6 +577,19 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!(
             "note: debug build; use `cargo run --release -- bench` for representative numbers"
         );
+    }
+    if let Some(url) = &args.llm.llm_url {
+        let ep = crate::sim::runner::llm_endpoint(url, &args.llm.llm_model, &args.llm.llm_dialect)?;
+        return crate::bench_llm::run(crate::bench_llm::LlmBenchArgs {
+            url: url.clone(),
+            model: args.llm.llm_model.clone(),
+            dialect: ep.dialect,
+            batch_pairs: args.llm_batch_pairs,
+            pair_sample: args.llm_pair_sample,
+            episodes_suite: (args.llm_episodes != "none").then(|| args.llm_episodes.clone()),
+            max_steps: args.llm_max_steps,
+        })
+        .await;
     }
     let a = args.clone();
     tokio::task::spawn_blocking(move || stage_bench(&a)).await??;

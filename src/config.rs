@@ -20,6 +20,10 @@ pub struct Config {
     /// `[graph.groups] extra_related_pairs = [["desk", "lamp"]]` extends the paper's
     /// related-category dictionary.
     pub graph: crate::graph::GraphConfig,
+    /// The shared LLM pool for sessions with `reasoner: llm`; e.g.
+    /// `[[llm.endpoints]] base_url = "http://gpu-host:8000/v1"`, `model = "..."`,
+    /// `dialect = "json_schema"`. No endpoints: only the embedded reasoner is offered.
+    pub llm: crate::llm::LlmConfig,
     pub log: LogConfig,
 }
 
@@ -322,6 +326,10 @@ impl Config {
                 self.log.format
             ));
         }
+        bad.extend(self.llm.problems());
+        if self.navigation.reasoner.trim() == "llm" && self.llm.endpoints.is_empty() {
+            bad.push("navigation.reasoner is llm but llm.endpoints is empty".to_string());
+        }
         if let Err(e) = crate::navigation::Policy::parse(&self.navigation.policy) {
             bad.push(format!("navigation.policy: {e}"));
         }
@@ -409,6 +417,33 @@ mod tests {
         figment::Jail::expect_with(|jail| {
             jail.set_env("SGNAV__MAP__CELLS_M", "0.1");
             assert!(Config::load(None).is_err());
+            Ok(())
+        });
+    }
+
+    #[test]
+    fn llm_endpoints_from_file_and_env() {
+        figment::Jail::expect_with(|jail| {
+            jail.create_file(
+                "sgnav.toml",
+                "[[llm.endpoints]]\nbase_url = \"http://gpu:8000/v1\"\nmodel = \"m\"\n",
+            )?;
+            let c = Config::load(Some(Path::new("sgnav.toml"))).map_err(|e| e.to_string())?;
+            assert_eq!(c.llm.endpoints[0].dialect, crate::llm::Dialect::JsonSchema);
+            assert_eq!(c.llm.endpoints[0].max_concurrent, 4);
+            jail.set_env(
+                "SGNAV__LLM__ENDPOINTS",
+                "[{base_url=\"http://127.0.0.1:8000/v1\", model=\"s\", dialect=\"json_object\"}]",
+            );
+            let c = Config::load(None).map_err(|e| e.to_string())?;
+            assert_eq!(c.llm.endpoints[0].dialect, crate::llm::Dialect::JsonObject);
+            jail.set_env(
+                "SGNAV__LLM__ENDPOINTS",
+                "[{base_url=\"ftp://x\", model=\"\"}]",
+            );
+            let err = Config::load(None).err().ok_or("should fail")?.to_string();
+            assert!(err.contains("llm.endpoints[0].base_url"), "{err}");
+            assert!(err.contains("llm.endpoints[0].model"), "{err}");
             Ok(())
         });
     }

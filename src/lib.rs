@@ -1,14 +1,17 @@
 //! sgnav: the navigation brain for fleets of robots. SG-Nav object-goal navigation as a
 //! long-running service: sessions are actors, frames go in, decisions come out.
 //!
-//! Dependency direction: `api → session → {perception, mapping, navigation, graph}`;
+//! Dependency direction: `api → session → {perception, mapping, navigation, graph,
+//! reasoning} → llm`;
 //! `sim` and `bench` are clients of the public API.
 
 pub mod api;
 pub mod bench;
+pub mod bench_llm;
 pub mod config;
 pub mod geom;
 pub mod graph;
+pub mod llm;
 pub mod mapping;
 pub mod metrics;
 pub mod navigation;

@@ -40,6 +40,8 @@ pub struct Metrics {
     pub sessions_created: Counter,
     pub sessions_closed: Family<OutcomeLabels, Counter>,
     pub actor_panics: Counter,
+    /// The shared LLM pool's families (`sgnav_llm_*`).
+    pub llm: crate::llm::LlmMetrics,
 }
 
 fn stage_histogram() -> Histogram {
@@ -98,8 +100,10 @@ impl Metrics {
             "Session actors that panicked",
             actor_panics.clone(),
         );
+        let llm = crate::llm::LlmMetrics::register(&mut registry);
         Self {
             registry,
+            llm,
             frames,
             decisions,
             rejected,

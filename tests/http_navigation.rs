@@ -4,7 +4,7 @@
 mod common;
 
 use common::world::{Robot, Room};
-use common::{TestServer, camera, create_session, frame_json};
+use common::{TestServer, create_session, post_frame};
 use serde_json::Value;
 
 struct Run {
@@ -21,25 +21,10 @@ async fn drive(
     max_steps: u64,
 ) -> Run {
     let client = reqwest::Client::new();
-    let k = camera();
     let mut decisions = Vec::new();
     let mut collisions = 0;
     for seq in 1..=max_steps {
-        let body = frame_json(seq, &robot, room, &k);
-        let resp = client
-            .post(server.url(&format!("/v1/sessions/{id}/frames")))
-            .json(&body)
-            .send()
-            .await
-            .expect("post frame");
-        assert_eq!(
-            resp.status(),
-            200,
-            "frame {seq}: {}",
-            resp.text().await.unwrap_or_default()
-        );
-        let d: Value = resp.json().await.expect("decision json");
-        assert_eq!(d["seq"], seq);
+        let d = post_frame(&client, server, id, seq, &robot, room).await;
         let action = d["action"].as_str().expect("action").to_string();
         if std::env::var_os("SGNAV_TEST_TRACE").is_some() {
             eprintln!(

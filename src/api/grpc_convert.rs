@@ -34,6 +34,7 @@ pub fn create_request(r: pb::CreateSessionRequest) -> CreateSessionRequest {
             seed: o.seed,
             max_steps: o.max_steps,
             success_distance_m: o.success_distance_m,
+            sync_llm: o.sync_llm,
         }),
     }
 }
@@ -64,6 +65,7 @@ pub fn session(i: &SessionInfo) -> pb::Session {
             seed: Some(i.options.seed),
             max_steps: Some(i.options.max_steps),
             success_distance_m: Some(i.options.success_distance_m),
+            sync_llm: Some(i.options.sync_llm),
         }),
         state: i.state.as_str().to_string(),
         step: i.step,
@@ -160,6 +162,7 @@ pub fn decision(d: &Decision) -> pb::Decision {
                     edges: s.edges.clone(),
                     distance_m: s.distance_m,
                     reason: s.reason.clone(),
+                    provenance: s.provenance.clone(),
                 })
                 .collect(),
         }),
@@ -178,6 +181,7 @@ pub fn decision(d: &Decision) -> pb::Decision {
             plan: d.timings_ms.plan,
             total: d.timings_ms.total,
             graph: d.timings_ms.graph,
+            reason: d.timings_ms.reason,
         }),
         frontiers: d
             .frontiers

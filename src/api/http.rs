@@ -46,6 +46,7 @@ http_routes! {
     GET "/v1/sessions/{id}/graph" => get_graph,
     GET "/v1/sessions/{id}/map.png" => get_map,
     GET "/v1/sessions/{id}/events" => sse::session_events,
+    GET "/v1/llm" => llm_status,
     GET "/healthz" => healthz,
     GET "/readyz" => readyz,
     GET "/metrics" => metrics,
@@ -192,6 +193,23 @@ async fn readyz(State(st): State<AppState>) -> Response {
         })
         .into_response()
     }
+}
+
+/// The shared LLM pool: endpoints and breakers, queue depth, caches, and per-session
+/// counters (the fairness view).
+#[derive(serde::Serialize)]
+struct LlmStatus {
+    enabled: bool,
+    #[serde(flatten)]
+    pool: Option<crate::llm::PoolStatus>,
+}
+
+async fn llm_status(State(st): State<AppState>) -> axum::Json<LlmStatus> {
+    let pool = st.registry.llm().map(|p| p.status());
+    axum::Json(LlmStatus {
+        enabled: pool.is_some(),
+        pool,
+    })
 }
 
 async fn metrics(State(st): State<AppState>) -> Response {

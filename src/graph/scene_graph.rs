@@ -107,6 +107,8 @@ struct RoomLabel {
     /// when the room's content changes.
     asked_for: Option<u64>,
     reasoner_answer: Option<(String, f32)>,
+    /// False while the reasoner's answer is provisional (an LLM question in flight).
+    settled: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -380,6 +382,25 @@ impl OnlineGraph {
         Ok(report)
     }
 
+    /// Whether some room's type is a provisional answer (an LLM question still open).
+    pub fn has_unsettled_rooms(&self) -> bool {
+        self.room_labels.values().any(|l| !l.settled)
+    }
+
+    /// Asks again for room types whose answer was provisional; `true` if a label changed.
+    pub fn retry_room_labels(&mut self, reasoner: &dyn Reasoner) -> bool {
+        let changed = self.refresh_room_labels(reasoner);
+        if changed {
+            self.version += 1;
+        }
+        changed
+    }
+
+    /// Who proposed the relations applied next (an LLM, or the embedded rules).
+    pub fn set_relation_provenance(&mut self, provenance: Provenance) {
+        self.relation_provenance = provenance;
+    }
+
     /// Forgets a batch that will never be answered; `false` if it was not in flight.
     pub fn abandon_relations(&mut self, batch_id: u64) -> bool {
         self.edges.abandon(batch_id)
@@ -392,7 +413,7 @@ impl OnlineGraph {
         let batches = self.take_pending_relation_requests();
         let mut done = 0;
         for b in batches {
-            let answers = reasoner.relations(&b.request.pairs);
+            let answers = reasoner.relations_judged(&b.request.pairs).value;
             if self.apply_relations(b.id, answers).is_ok() {
                 done += 1;
             }
@@ -762,15 +783,17 @@ impl OnlineGraph {
             content.iter().for_each(|l| h.field(l));
             let sig = h.finish();
             let previous = self.room_labels.get(&r.id);
-            let reasoner_answer = match previous {
-                Some(p) if p.asked_for == Some(sig) => p.reasoner_answer.clone(),
-                _ if content.is_empty() => None,
+            let (reasoner_answer, settled) = match previous {
+                Some(p) if p.asked_for == Some(sig) => (p.reasoner_answer.clone(), true),
+                _ if content.is_empty() => (None, true),
                 _ => {
                     asked += 1;
-                    reasoner.room_type(&content)
+                    let judged = reasoner.room_type_judged(&content);
+                    (judged.value, judged.settled)
                 }
             };
-            let asked_for = (!content.is_empty()).then_some(sig);
+            // A provisional answer is asked for again on the next refresh.
+            let asked_for = (!content.is_empty() && settled).then_some(sig);
             let voted = tallies.get(&r.id).and_then(|t| {
                 let total: f32 = t.values().sum();
                 t.iter()
@@ -787,6 +810,7 @@ impl OnlineGraph {
                     confidence: confidence.clamp(0.0, 1.0),
                     asked_for,
                     reasoner_answer,
+                    settled,
                 },
             );
         }

@@ -34,6 +34,17 @@ pub enum Provenance {
     Rule,
 }
 
+impl Provenance {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Llm => "llm",
+            Self::Vlm => "vlm",
+            Self::Geometry => "geometry",
+            Self::Rule => "rule",
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BBox3 {
     pub min: [f64; 3],

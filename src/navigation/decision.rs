@@ -102,6 +102,14 @@ pub struct SubgraphExplanation {
     pub edges: Vec<String>,
     pub distance_m: f64,
     pub reason: String,
+    /// `llm` when the LLM answered this subgraph's chain of thought, `rule` when the
+    /// embedded reasoner did (also while it stands in for an LLM answer not back yet).
+    #[serde(default = "default_provenance")]
+    pub provenance: String,
+}
+
+fn default_provenance() -> String {
+    "rule".to_string()
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -138,8 +146,12 @@ pub struct FrontierInfo {
 pub struct Timings {
     pub decode: f64,
     pub map: f64,
-    /// Scene-graph update and subgraph scoring.
+    /// Scene-graph fusion.
     pub graph: f64,
+    /// Landing reasoner answers and scoring subgraphs, including any wait for the LLM
+    /// (bounded by the decision deadline).
+    #[serde(default)]
+    pub reason: f64,
     pub plan: f64,
     pub total: f64,
 }

@@ -12,5 +12,5 @@ pub use decision::{
     TargetKind, Timings,
 };
 pub use goal::{GoalObject, best_candidate};
-pub use navigator::{MapImage, NavParams, Navigator};
+pub use navigator::{Ingested, MapImage, NavParams, Navigator};
 pub use policy::{OptionError, Policy, Reasoner};

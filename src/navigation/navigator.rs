@@ -125,6 +125,21 @@ pub struct Navigator {
     verify: Option<(u32, u32)>,
     /// Approach progress: (object id, best distance so far, steps since it improved).
     approach: Option<(u32, f32, u32)>,
+    /// Relation batches whose answers are not all in yet.
+    waiting_batches: Vec<crate::graph::RelationBatch>,
+    uncached_protocol_requests: u64,
+}
+
+/// A frame after [`Navigator::ingest`], waiting for its decision.
+#[derive(Debug)]
+pub struct Ingested {
+    seq: u64,
+    pose: PlanarPose,
+    map_ok: Result<(), String>,
+    map_ms: f64,
+    graph_ms: f64,
+    /// Time spent landing reasoner answers and waiting for them, set by the caller.
+    pub reason_ms: f64,
 }
 
 impl Navigator {
@@ -170,6 +185,8 @@ impl Navigator {
             done: None,
             verify: None,
             approach: None,
+            waiting_batches: Vec::new(),
+            uncached_protocol_requests: 0,
         })
     }
 
@@ -205,8 +222,17 @@ impl Navigator {
         }
     }
 
-    /// Processes one validated frame and decides the next action.
+    /// Processes one validated frame and decides the next action, with whatever the
+    /// reasoner knows now (the embedded reasoner always knows everything at once).
     pub fn step(&mut self, frame: &Frame) -> Decision {
+        let ingested = self.ingest(frame);
+        self.reason();
+        self.conclude(ingested)
+    }
+
+    /// Phase 1 of a frame: map and scene-graph fusion. Relation questions it raises are
+    /// queued for [`Navigator::reason`].
+    pub fn ingest(&mut self, frame: &Frame) -> Ingested {
         self.step += 1;
         let pos = frame.pose.position();
         let pose = PlanarPose {
@@ -221,23 +247,92 @@ impl Navigator {
             self.update_graph(frame);
         }
         let graph_ms = graph_started.elapsed().as_secs_f64() * 1000.0;
+        Ingested {
+            seq: frame.seq,
+            pose,
+            map_ok,
+            map_ms,
+            graph_ms,
+            reason_ms: 0.0,
+        }
+    }
+
+    /// Phase 2, repeatable: lands the reasoner's answers (relation batches, room types,
+    /// chains of thought) and re-scores what changed or was provisional. A session backed
+    /// by an LLM calls it again each time answers arrive, until its deadline.
+    pub fn reason(&mut self) {
+        let reasoner = self.reasoner.clone();
+        let fresh = self.graph.take_pending_relation_requests();
+        self.uncached_protocol_requests += fresh
+            .iter()
+            .map(|b| b.request.pairs.len() as u64)
+            .sum::<u64>();
+        self.waiting_batches.extend(fresh);
+        let mut still_waiting = Vec::new();
+        for b in std::mem::take(&mut self.waiting_batches) {
+            let judged = reasoner.relations_judged(&b.request.pairs);
+            if judged.settled {
+                self.graph.set_relation_provenance(judged.provenance);
+                // An unknown id means the batch was already applied or abandoned.
+                let _ = self.graph.apply_relations(b.id, judged.value);
+            } else {
+                still_waiting.push(b);
+            }
+        }
+        self.waiting_batches = still_waiting;
+        if self.graph.has_unsettled_rooms() {
+            self.graph.retry_room_labels(reasoner.as_ref());
+        }
+        self.refresh_candidates();
+        if self.uses_scene_graph()
+            && (self.scores_version != Some(self.graph.version()) || self.cot.has_provisional())
+        {
+            self.scores_version = Some(self.graph.version());
+            let subgraphs = self.graph.subgraphs();
+            self.scores = self
+                .cot
+                .score(reasoner.as_ref(), &subgraphs, &self.goal_canonical);
+        }
+    }
+
+    /// Phase 3: the decision, from the map, the graph and the scores as they stand.
+    pub fn conclude(&mut self, ingested: Ingested) -> Decision {
         let plan_started = Instant::now();
-        let mut decision = match map_ok {
-            Ok(()) => self.decide(pose),
+        if self.uses_scene_graph() && ingested.map_ok.is_ok() {
+            // The paper's per-step protocol asks all four chain-of-thought prompts for every
+            // subgraph and every room's type again at every step, uncached.
+            self.uncached_protocol_requests +=
+                4 * self.scores.len() as u64 + self.graph.rooms().len() as u64;
+        }
+        let mut decision = match ingested.map_ok {
+            Ok(()) => self.decide(ingested.pose),
             Err(reason) => self.finish(reason),
         };
-        decision.seq = frame.seq;
+        decision.seq = ingested.seq;
         decision.step = self.step;
         decision.timings_ms = Timings {
             decode: 0.0,
-            map: map_ms,
-            graph: graph_ms,
+            map: ingested.map_ms,
+            graph: ingested.graph_ms,
+            reason: ingested.reason_ms,
             plan: plan_started.elapsed().as_secs_f64() * 1000.0,
             total: 0.0,
         };
-        self.last = Some((pose, decision.action_as_mapping()));
-        self.trajectory.push(pose.xy_m);
+        self.last = Some((ingested.pose, decision.action_as_mapping()));
+        self.trajectory.push(ingested.pose.xy_m);
         decision
+    }
+
+    /// Scores the last decision used that were provisional (the embedded reasoner standing
+    /// in for an LLM answer not back yet).
+    pub fn provisional_scores_in_use(&self) -> u64 {
+        self.scores.iter().filter(|s| !s.settled).count() as u64
+    }
+
+    /// Requests the paper's per-step, uncached protocol would have made so far: one per
+    /// object pair, four per subgraph and one per room at every step.
+    pub fn uncached_protocol_requests(&self) -> u64 {
+        self.uncached_protocol_requests
     }
 
     fn update_map(&mut self, frame: &Frame, pose: PlanarPose) -> Result<(), String> {
@@ -292,8 +387,7 @@ impl Navigator {
         Ok(())
     }
 
-    /// Fuses the frame into the scene graph (relations answered at once by the embedded
-    /// reasoner), refreshes the goal candidates, and re-scores changed subgraphs.
+    /// Fuses the frame into the scene graph.
     fn update_graph(&mut self, frame: &Frame) {
         let Some(grid) = self.grid.as_ref() else {
             return;
@@ -301,7 +395,10 @@ impl Navigator {
         let reasoner = self.reasoner.as_ref();
         self.graph
             .update(frame, &self.p.camera, grid, self.step, reasoner);
-        self.graph.resolve_pending(reasoner);
+    }
+
+    /// Goal-labelled objects this frame, from the graph.
+    fn refresh_candidates(&mut self) {
         let goal = &self.goal_canonical;
         let min_score = self.p.goal_min_score;
         let confirmed = self.graph.objects();
@@ -313,13 +410,6 @@ impl Navigator {
             .filter(|(o, _)| &o.label == goal && o.confidence >= min_score)
             .map(|(o, c)| GoalObject::from_view(o, c))
             .collect();
-        if self.uses_scene_graph() && self.scores_version != Some(self.graph.version()) {
-            self.scores_version = Some(self.graph.version());
-            let subgraphs = self.graph.subgraphs();
-            self.scores = self
-                .cot
-                .score(self.reasoner.as_ref(), &subgraphs, &self.goal_canonical);
-        }
     }
 
     fn finish(&mut self, reason: String) -> Decision {
@@ -792,14 +882,15 @@ impl Navigator {
                     edges: s.edges.clone(),
                     distance_m: f64::from(s.distance_m),
                     reason: s.reason.clone(),
+                    provenance: s.provenance.as_str().to_string(),
                 })
                 .collect();
-            if let Some(first) = near.first() {
-                d.explanation.summary = format!(
-                    "{}. Nearest context: {} ({} subgraphs scored)",
-                    d.explanation.summary,
-                    first.reason,
-                    self.scores.len()
+            if !near.is_empty() {
+                d.explanation.summary = self.reasoner.explanation_summary(
+                    &d.explanation.summary,
+                    &self.goal_canonical,
+                    &near,
+                    &self.scores,
                 );
             }
         }

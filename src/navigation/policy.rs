@@ -33,7 +33,7 @@ pub enum OptionError {
         value: String,
         expected: &'static str,
     },
-    #[error("{what} {value:?} is not available in this build yet; available now: {available}")]
+    #[error("{what} {value} is not available on this server; available now: {available}")]
     NotAvailable {
         what: &'static str,
         value: String,
@@ -89,15 +89,15 @@ impl Reasoner {
         }
     }
 
-    /// The LLM pool is not part of this build yet.
-    pub fn ensure_available(self) -> Result<Self, OptionError> {
+    /// `llm` needs at least one configured endpoint (`llm.endpoints`).
+    pub fn ensure_available(self, llm_configured: bool) -> Result<Self, OptionError> {
         match self {
-            Self::Embedded => Ok(self),
-            Self::Llm => Err(OptionError::NotAvailable {
+            Self::Llm if !llm_configured => Err(OptionError::NotAvailable {
                 what: "reasoner",
-                value: "llm".to_string(),
+                value: "\"llm\" (no llm.endpoints configured)".to_string(),
                 available: "embedded",
             }),
+            _ => Ok(self),
         }
     }
 
@@ -127,12 +127,10 @@ mod tests {
         assert!(Policy::Sgnav.ensure_available().is_ok());
         assert!(Policy::SgnavNoRp.ensure_available().is_ok());
         let msg = Reasoner::Llm
-            .ensure_available()
+            .ensure_available(false)
             .err()
             .map(|e| e.to_string());
-        assert_eq!(
-            msg.as_deref(),
-            Some("reasoner \"llm\" is not available in this build yet; available now: embedded")
-        );
+        assert!(msg.is_some_and(|m| m.contains("no llm.endpoints configured")));
+        assert_eq!(Reasoner::Llm.ensure_available(true), Ok(Reasoner::Llm));
     }
 }

@@ -5,21 +5,8 @@
 //! before anything compares, stores or prints it: "on the top of", "On top of." and "resting
 //! on" must all mean the same edge, and a rambling answer must not end up as an edge label.
 
-/// The relations the edge prompt offers (plus the inverses the graph needs to state both
-/// directions of a vertical relation).
-pub const RELATIONS: [&str; 11] = [
-    "on",
-    "under",
-    "above",
-    "below",
-    "inside",
-    "contains",
-    "next to",
-    "near",
-    "behind",
-    "in front of",
-    "opposite to",
-];
+/// The relations the edge prompt offers (defined with the prompt, which must list them).
+pub use crate::llm::prompts::RELATIONS;
 
 /// Longest free-text relation kept when it is not in [`RELATIONS`]; longer text is an
 /// explanation, not a relation.

@@ -6,8 +6,8 @@
 //! Answers are cached by subgraph signature, so only subgraphs whose content changed are
 //! asked again.
 
-use super::Reasoner;
-use crate::graph::{EdgeKind, NodeKind, Subgraph};
+use super::{CotAnswer, Reasoner};
+use crate::graph::{EdgeKind, NodeKind, Provenance, Subgraph};
 use std::collections::BTreeMap;
 
 /// Predicted distances are clamped here: a zero would make P_sub infinite.
@@ -15,6 +15,15 @@ const MIN_DISTANCE_M: f32 = 0.3;
 /// Distances between a frontier (or candidate) and a subgraph centre are clamped here, so
 /// one subgraph right at a frontier cannot drown all the others.
 const MIN_SPATIAL_M: f32 = 0.5;
+
+/// Clamps a predicted distance so P_sub stays finite.
+pub fn clamp_distance_m(d: f32) -> f32 {
+    if d.is_finite() {
+        d.max(MIN_DISTANCE_M)
+    } else {
+        MIN_DISTANCE_M
+    }
+}
 
 /// The outcome of the chain of thought for one subgraph.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,25 +38,28 @@ pub struct SubgraphScore {
     pub nodes: Vec<String>,
     pub edges: Vec<String>,
     pub signature: u64,
-}
-
-/// One answered chain of thought, kept per signature.
-#[derive(Debug, Clone, PartialEq)]
-struct Answer {
-    distance_m: f32,
-    reason: String,
+    /// Who answered: `llm`, or `rule` for the embedded reasoner (also when it stood in).
+    pub provenance: Provenance,
+    /// False while the answer is the embedded reasoner's stand-in for an LLM answer.
+    pub settled: bool,
 }
 
 /// Per-session cache of chain-of-thought answers and the count of reasoner questions.
 #[derive(Debug, Clone, Default)]
 pub struct CotCache {
-    answers: BTreeMap<u64, Answer>,
-    /// Chains of thought run (each is four questions in the paper's protocol).
+    answers: BTreeMap<u64, super::Judged<CotAnswer>>,
+    /// Chains of thought run for a new signature (each is four questions in the paper's
+    /// protocol).
     pub chains_run: u64,
     pub cache_hits: u64,
+    /// Chains re-asked because their last answer was provisional.
+    pub chains_resumed: u64,
+    /// Scores that used a provisional answer (the embedded reasoner standing in).
+    pub provisional_scores: u64,
 }
 
-fn describe_edges(sg: &Subgraph) -> Vec<String> {
+/// "a REL b" sentences for a subgraph's edges, as the prompts and explanations show them.
+pub fn describe_edges(sg: &Subgraph) -> Vec<String> {
     let label = |id: &str| {
         sg.nodes
             .iter()
@@ -65,7 +77,11 @@ fn describe_edges(sg: &Subgraph) -> Vec<String> {
 /// (1) the typical distance between the centre object and the goal; (2) a question about
 /// the subgraph, naming its object most tied to the goal; (3) the answer read off the
 /// subgraph's nodes and edges (and its room); (4) the subgraph's distance to the goal.
-fn chain_of_thought(reasoner: &dyn Reasoner, sg: &Subgraph, goal: &str) -> Answer {
+pub fn table_chain_of_thought<R: Reasoner + ?Sized>(
+    reasoner: &R,
+    sg: &Subgraph,
+    goal: &str,
+) -> CotAnswer {
     let center = sg.center_label.as_str();
     let d_center = reasoner.distance_m(center, goal).max(MIN_DISTANCE_M);
     let center_xy = sg
@@ -121,7 +137,7 @@ fn chain_of_thought(reasoner: &dyn Reasoner, sg: &Subgraph, goal: &str) -> Answe
             room.label
         ));
     }
-    Answer {
+    CotAnswer {
         distance_m: distance_m.max(MIN_DISTANCE_M),
         reason,
     }
@@ -131,6 +147,12 @@ impl CotCache {
     /// Scores every subgraph, asking the reasoner only for signatures not seen before.
     /// Subgraphs centred on a goal-labelled object are left out: they are candidates, not
     /// context.
+    /// Whether some answer is provisional, so scoring should run again on a later frame
+    /// even if the graph did not change.
+    pub fn has_provisional(&self) -> bool {
+        self.answers.values().any(|a| !a.settled)
+    }
+
     pub fn score(
         &mut self,
         reasoner: &dyn Reasoner,
@@ -140,17 +162,24 @@ impl CotCache {
         let mut out = Vec::with_capacity(subgraphs.len());
         for sg in subgraphs.iter().filter(|s| s.center_label != goal) {
             let answer = match self.answers.get(&sg.signature) {
-                Some(a) => {
+                Some(a) if a.settled => {
                     self.cache_hits += 1;
                     a.clone()
                 }
-                None => {
-                    self.chains_run += 1;
-                    let a = chain_of_thought(reasoner, sg, goal);
+                previous => {
+                    if previous.is_some() {
+                        self.chains_resumed += 1;
+                    } else {
+                        self.chains_run += 1;
+                    }
+                    let a = reasoner.chain_of_thought(sg, goal);
                     self.answers.insert(sg.signature, a.clone());
                     a
                 }
             };
+            if !answer.settled {
+                self.provisional_scores += 1;
+            }
             let center_xy_m = sg
                 .nodes
                 .first()
@@ -160,12 +189,14 @@ impl CotCache {
                 center: sg.center.clone(),
                 center_label: sg.center_label.clone(),
                 center_xy_m,
-                distance_m: answer.distance_m,
-                p_sub: 1.0 / answer.distance_m,
-                reason: answer.reason,
+                distance_m: clamp_distance_m(answer.value.distance_m),
+                p_sub: 1.0 / clamp_distance_m(answer.value.distance_m),
+                reason: answer.value.reason,
                 nodes: sg.nodes.iter().map(|n| n.label.clone()).collect(),
                 edges: describe_edges(sg),
                 signature: sg.signature,
+                provenance: answer.provenance,
+                settled: answer.settled,
             });
         }
         out
@@ -207,6 +238,39 @@ pub fn context_support(scores: &[SubgraphScore], xy: [f32; 2], candidate_node: &
     } else {
         weighted / weights
     }
+}
+
+/// "frontier scored 0.42, 3.1 m. Toward the toilet: the sink subgraph puts it 1.0 m away
+/// (reason); the towel subgraph 1.5 m; ... 12 subgraphs scored, 9 by the LLM."
+pub fn summary_paragraph(
+    headline: &str,
+    goal: &str,
+    nearest: &[&SubgraphScore],
+    all: &[SubgraphScore],
+) -> String {
+    let mut s = format!("{headline}.");
+    for (i, sg) in nearest.iter().enumerate() {
+        if i == 0 {
+            s.push_str(&format!(
+                " Toward the {goal}: the {} subgraph puts it {:.1} m away ({})",
+                sg.center_label, sg.distance_m, sg.reason
+            ));
+        } else {
+            s.push_str(&format!(
+                "; the {} subgraph {:.1} m",
+                sg.center_label, sg.distance_m
+            ));
+        }
+    }
+    let by_llm = all
+        .iter()
+        .filter(|s| s.provenance == Provenance::Llm)
+        .count();
+    s.push_str(&format!(
+        ". {} subgraphs scored, {by_llm} by the LLM.",
+        all.len()
+    ));
+    s
 }
 
 /// The `n` subgraphs nearest to `xy`, for explanations.

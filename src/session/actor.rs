@@ -77,8 +77,22 @@ pub struct SessionInfo {
 /// Reasoner traffic of one session, for operators and the dashboard.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct ReasoningStats {
-    /// Requests sent to an LLM endpoint (zero with the embedded reasoner).
+    /// Questions the LLM pool dispatched to an endpoint for this session (zero with the
+    /// embedded reasoner); edge pairs merged into one prompt count one each.
     pub llm_calls: u64,
+    /// Questions this session asked of the pool, however they were answered.
+    pub llm_questions: u64,
+    /// Questions answered by the LLM (by a request, a cache hit or a shared flight).
+    pub llm_answered: u64,
+    /// Questions answered from the pool's cache at once.
+    pub llm_cache_hits: u64,
+    /// Questions that failed (deadline, breaker open, endpoint error, invalid reply).
+    pub llm_failed: u64,
+    /// Answers the embedded reasoner gave in the LLM's place: because a question failed, or
+    /// as a subgraph score in a decision made before the LLM's answer was back.
+    pub llm_fallbacks: u64,
+    /// Requests the paper's per-step, uncached protocol would have sent by now.
+    pub uncached_protocol_requests: u64,
     /// Subgraph chains of thought answered by the reasoner.
     pub chains_run: u64,
     /// Subgraph chains of thought answered from the signature cache.
@@ -105,6 +119,10 @@ pub(crate) struct Actor {
     pub id: Arc<str>,
     pub spec: Arc<SessionSpec>,
     pub nav: Navigator,
+    /// The navigator's reasoner when it is the LLM one: the actor waits on it.
+    pub llm: Option<Arc<crate::reasoning::LlmReasoner>>,
+    pub sync_timeout: Duration,
+    pub decision_deadline: Duration,
     pub metrics: Arc<Metrics>,
     pub info: watch::Sender<SessionInfo>,
     pub events: broadcast::Sender<SessionEvent>,
@@ -151,8 +169,8 @@ impl Actor {
                 cmd = rx.recv() => match cmd {
                     None => break "dropped",
                     Some(cmd) => {
+                        self.handle(cmd, &cancel, &shutdown).await;
                         deadline = tokio::time::Instant::now() + self.idle_timeout;
-                        self.handle(cmd);
                     }
                 },
             }
@@ -163,14 +181,19 @@ impl Actor {
         reason
     }
 
-    fn handle(&mut self, cmd: Command) {
+    async fn handle(
+        &mut self,
+        cmd: Command,
+        cancel: &CancellationToken,
+        shutdown: &CancellationToken,
+    ) {
         match cmd {
             Command::Frame {
                 frame,
                 decode_ms,
                 reply,
             } => {
-                let result = self.on_frame(*frame, decode_ms);
+                let result = self.on_frame(*frame, decode_ms, cancel, shutdown).await;
                 // The client may have gone away; the decision is kept for a replay.
                 let _ = reply.send(result);
             }
@@ -194,7 +217,76 @@ impl Actor {
         }
     }
 
-    fn on_frame(&mut self, frame: Frame, decode_ms: f64) -> Result<Arc<Decision>, SessionError> {
+    /// Marks the session failed after a panic in its navigator.
+    fn fail(&mut self, seq: u64, payload: &(dyn std::any::Any + Send)) -> SessionError {
+        let reason = format!(
+            "internal error while processing seq {seq}: {}",
+            panic_message(payload)
+        );
+        tracing::error!(session_id = %self.id, %reason, "session actor panicked");
+        self.metrics.actor_panics.inc();
+        self.metrics
+            .frames
+            .get_or_create(&OutcomeLabels { outcome: "failed" })
+            .inc();
+        self.failed = Some(reason.clone());
+        self.info.send_modify(|i| {
+            i.state = SessionState::Failed;
+            i.error = Some(reason.clone());
+        });
+        self.failed_error(&reason)
+    }
+
+    /// Lets LLM answers land until none is pending, the decision deadline passes (or, with
+    /// `sync_llm`, the sync timeout), or the session stops.
+    async fn await_reasoning(
+        &mut self,
+        seq: u64,
+        started: Instant,
+        cancel: &CancellationToken,
+        shutdown: &CancellationToken,
+    ) -> Result<(), SessionError> {
+        let Some(llm) = self.llm.clone() else {
+            return Ok(());
+        };
+        let sync = self.spec.options.sync_llm;
+        let budget = if sync {
+            self.sync_timeout
+        } else {
+            self.decision_deadline
+        };
+        let deadline = tokio::time::Instant::from_std(started + budget);
+        loop {
+            let o = llm.outstanding();
+            if o.landed > 0 {
+                let nav = &mut self.nav;
+                if let Err(payload) = catch_unwind(AssertUnwindSafe(|| nav.reason())) {
+                    return Err(self.fail(seq, payload.as_ref()));
+                }
+                llm.prune_landed();
+                continue;
+            }
+            if (if sync { o.all } else { o.decision_path }) == 0 {
+                return Ok(());
+            }
+            let progressed = tokio::select! {
+                p = llm.wait_progress(deadline) => p,
+                _ = cancel.cancelled() => false,
+                _ = shutdown.cancelled() => false,
+            };
+            if !progressed {
+                return Ok(());
+            }
+        }
+    }
+
+    async fn on_frame(
+        &mut self,
+        frame: Frame,
+        decode_ms: f64,
+        cancel: &CancellationToken,
+        shutdown: &CancellationToken,
+    ) -> Result<Arc<Decision>, SessionError> {
         if let Some(reason) = &self.failed {
             return Err(self.failed_error(reason));
         }
@@ -230,37 +322,34 @@ impl Actor {
             std::thread::sleep(Duration::from_millis(FAULT_INJECTION_STALL_MS));
         }
         let nav = &mut self.nav;
-        let outcome = catch_unwind(AssertUnwindSafe(|| {
+        let ingested = catch_unwind(AssertUnwindSafe(|| {
             if inject {
                 std::panic::panic_any("fault injection: actor panic requested by the frame");
             }
-            nav.step(&frame)
+            nav.ingest(&frame)
         }));
-        let mut decision = match outcome {
+        let mut ingested = match ingested {
+            Ok(i) => i,
+            Err(payload) => return Err(self.fail(frame.seq, payload.as_ref())),
+        };
+        let reason_started = Instant::now();
+        let nav = &mut self.nav;
+        if let Err(payload) = catch_unwind(AssertUnwindSafe(|| nav.reason())) {
+            return Err(self.fail(frame.seq, payload.as_ref()));
+        }
+        self.await_reasoning(frame.seq, started, cancel, shutdown)
+            .await?;
+        ingested.reason_ms = reason_started.elapsed().as_secs_f64() * 1000.0;
+        let nav = &mut self.nav;
+        let mut decision = match catch_unwind(AssertUnwindSafe(|| nav.conclude(ingested))) {
             Ok(d) => d,
-            Err(payload) => {
-                let reason = format!(
-                    "internal error while processing seq {}: {}",
-                    frame.seq,
-                    panic_message(payload.as_ref())
-                );
-                tracing::error!(session_id = %self.id, %reason, "session actor panicked");
-                self.metrics.actor_panics.inc();
-                self.metrics
-                    .frames
-                    .get_or_create(&OutcomeLabels { outcome: "failed" })
-                    .inc();
-                self.failed = Some(reason.clone());
-                self.info.send_modify(|i| {
-                    i.state = SessionState::Failed;
-                    i.error = Some(reason.clone());
-                });
-                return Err(self.failed_error(&reason));
-            }
+            Err(payload) => return Err(self.fail(frame.seq, payload.as_ref())),
         };
         decision.timings_ms.decode = decode_ms;
         decision.timings_ms.total = decode_ms + started.elapsed().as_secs_f64() * 1000.0;
         self.metrics.observe_stage("map", decision.timings_ms.map);
+        self.metrics
+            .observe_stage("reason", decision.timings_ms.reason);
         self.metrics.observe_stage("plan", decision.timings_ms.plan);
         self.metrics
             .observe_stage("total", decision.timings_ms.total);
@@ -283,7 +372,24 @@ impl Actor {
         let now = unix_now_s();
         let (step, mode, seq) = (decision.step, decision.mode, decision.seq);
         let (chains_run, cache_hits) = self.nav.reasoning_counts();
+        let uncached = self.nav.uncached_protocol_requests();
+        if let Some(r) = &self.llm {
+            r.count_deadline_stand_ins(self.nav.provisional_scores_in_use());
+        }
+        let llm = self
+            .llm
+            .as_ref()
+            .map(|r| (r.traffic(), r.pool().session_stats(&self.id)));
         self.info.send_modify(|i| {
+            if let Some((traffic, pool)) = &llm {
+                i.reasoning.llm_calls = pool.dispatched;
+                i.reasoning.llm_questions = traffic.questions;
+                i.reasoning.llm_answered = traffic.answered;
+                i.reasoning.llm_cache_hits = pool.cache_hits;
+                i.reasoning.llm_failed = traffic.failed;
+                i.reasoning.llm_fallbacks = traffic.fallbacks + traffic.deadline_stand_ins;
+            }
+            i.reasoning.uncached_protocol_requests = uncached;
             i.reasoning.chains_run = chains_run;
             i.reasoning.cache_hits = cache_hits;
             let asked = chains_run + cache_hits;

@@ -6,10 +6,11 @@ use super::error::SessionError;
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
 use crate::config::Config;
 use crate::graph::SceneGraph;
+use crate::llm::LlmPool;
 use crate::metrics::{Metrics, OutcomeLabels};
 use crate::navigation::{Decision, MapImage, Mode, Navigator};
 use crate::perception::{self, Limits, PerceptionError, RawFrame};
-use crate::reasoning::{EmbeddedReasoner, Reasoner};
+use crate::reasoning::{EmbeddedReasoner, LlmReasoner, Reasoner};
 use dashmap::DashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -80,6 +81,9 @@ pub struct Registry {
     limits: Limits,
     /// Shared by every session: the embedded commonsense reasoner is read-only.
     reasoner: Arc<dyn Reasoner>,
+    embedded: EmbeddedReasoner,
+    /// The LLM pool every `reasoner: llm` session shares; `None` without endpoints.
+    llm: Option<LlmPool>,
     draining: AtomicBool,
     /// Ends SSE and gRPC streams when draining starts.
     streams: CancellationToken,
@@ -90,7 +94,11 @@ pub struct Registry {
 
 impl Registry {
     pub fn new(cfg: Arc<Config>, metrics: Arc<Metrics>) -> anyhow::Result<Arc<Self>> {
-        let reasoner: Arc<dyn Reasoner> = Arc::new(EmbeddedReasoner::builtin()?);
+        let embedded = EmbeddedReasoner::builtin()?;
+        let reasoner: Arc<dyn Reasoner> = Arc::new(embedded.clone());
+        let shutdown = CancellationToken::new();
+        let llm = (!cfg.llm.endpoints.is_empty())
+            .then(|| LlmPool::start(cfg.llm.clone(), metrics.llm.clone(), shutdown.child_token()));
         let limits = Limits {
             max_detections: cfg.perception.max_detections,
             max_label_len: cfg.perception.max_label_len,
@@ -100,18 +108,25 @@ impl Registry {
         Ok(Arc::new(Self {
             sessions: DashMap::new(),
             reasoner,
+            embedded,
+            llm,
             cfg,
             metrics,
             limits,
             draining: AtomicBool::new(false),
             streams: CancellationToken::new(),
-            shutdown: CancellationToken::new(),
+            shutdown,
             tasks: TaskTracker::new(),
         }))
     }
 
     pub fn config(&self) -> &Config {
         &self.cfg
+    }
+
+    /// The shared LLM pool, when endpoints are configured.
+    pub fn llm(&self) -> Option<&LlmPool> {
+        self.llm.as_ref()
     }
 
     pub fn metrics(&self) -> &Arc<Metrics> {
@@ -188,11 +203,31 @@ impl Registry {
         let (info_tx, info_rx) = watch::channel(info.clone());
         let (events, _) = broadcast::channel(64);
         let cancel = CancellationToken::new();
+        let llm = match (spec.options.reasoner, &self.llm) {
+            (crate::navigation::Reasoner::Llm, Some(pool)) => Some(Arc::new(LlmReasoner::new(
+                pool.clone(),
+                &id,
+                self.embedded.clone(),
+            ))),
+            (crate::navigation::Reasoner::Llm, None) => {
+                return Err(CreateError::Internal(
+                    "reasoner llm without an LLM pool".to_string(),
+                ));
+            }
+            _ => None,
+        };
+        let reasoner: Arc<dyn Reasoner> = match &llm {
+            Some(r) => r.clone(),
+            None => self.reasoner.clone(),
+        };
         let actor = Actor {
             id: id.clone(),
             spec: spec.clone(),
-            nav: Navigator::new(params, self.reasoner.clone())
+            nav: Navigator::new(params, reasoner)
                 .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?,
+            llm,
+            sync_timeout: Duration::from_millis(self.cfg.llm.sync_timeout_ms),
+            decision_deadline: Duration::from_millis(self.cfg.llm.decision_deadline_ms),
             metrics: self.metrics.clone(),
             info: info_tx,
             events: events.clone(),
@@ -223,6 +258,9 @@ impl Registry {
             let reason = actor.run(rx, cancel, shutdown).await;
             if let Some(registry) = registry.upgrade() {
                 registry.sessions.remove(&id);
+                if let Some(pool) = &registry.llm {
+                    pool.forget_session(&id);
+                }
             }
             metrics.active_sessions.dec();
             metrics

@@ -54,6 +54,11 @@ pub struct OptionsRequest {
     pub max_steps: Option<u32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub success_distance_m: Option<f64>,
+    /// With `reasoner: llm`: each frame waits for all its LLM answers (up to
+    /// `llm.sync_timeout_ms`) instead of deciding at `llm.decision_deadline_ms` with what is
+    /// known. For reproducible evaluation, not for robots.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sync_llm: Option<bool>,
 }
 
 /// `POST /v1/sessions` body.
@@ -96,6 +101,7 @@ pub struct OptionsSpec {
     pub seed: u64,
     pub max_steps: u32,
     pub success_distance_m: f64,
+    pub sync_llm: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -362,8 +368,12 @@ fn resolve_options(o: Option<&OptionsRequest>, cfg: &Config) -> Result<OptionsSp
         .map_err(|e| option_error("options.policy", e))?;
     let reasoner_name = o.reasoner.as_deref().unwrap_or(&cfg.navigation.reasoner);
     let reasoner = Reasoner::parse(reasoner_name)
-        .and_then(Reasoner::ensure_available)
+        .and_then(|r| r.ensure_available(!cfg.llm.endpoints.is_empty()))
         .map_err(|e| option_error("options.reasoner", e))?;
+    let sync_llm = o.sync_llm.unwrap_or(false);
+    if sync_llm && reasoner != Reasoner::Llm {
+        return Err(invalid("options.sync_llm", "only applies to reasoner llm"));
+    }
     let max_steps = o.max_steps.unwrap_or(cfg.navigation.max_steps);
     if max_steps == 0 || max_steps > 100_000 {
         return Err(invalid("options.max_steps", "must be within 1..=100000"));
@@ -379,6 +389,7 @@ fn resolve_options(o: Option<&OptionsRequest>, cfg: &Config) -> Result<OptionsSp
         seed: o.seed.unwrap_or(0),
         max_steps,
         success_distance_m,
+        sync_llm,
     })
 }
 

@@ -5,6 +5,7 @@ use crate::api::pb;
 use crate::api::pb::navigator_client::NavigatorClient;
 use crate::navigation::Decision;
 use base64::Engine;
+use serde::{Deserialize, Serialize};
 use serde_json::json;
 use tokio::sync::mpsc;
 use tonic::transport::Channel;
@@ -73,6 +74,18 @@ pub struct SessionParams<'a> {
     pub seed: u64,
     pub max_steps: u32,
     pub success_distance_m: f64,
+    /// `embedded` or `llm`.
+    pub reasoner: &'a str,
+    pub sync_llm: bool,
+}
+
+/// What a session reports of its reasoner traffic (`SessionInfo.reasoning`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReasonerTraffic {
+    pub llm_calls: u64,
+    pub llm_questions: u64,
+    pub llm_fallbacks: u64,
+    pub uncached_protocol_requests: u64,
 }
 
 impl NavClient {
@@ -100,7 +113,8 @@ impl NavClient {
                     "goal": p.goal,
                     "camera": {"width": p.width, "height": p.height, "hfov_deg": p.hfov_deg},
                     "options": {"policy": p.policy, "seed": p.seed, "max_steps": p.max_steps,
-                                "success_distance_m": p.success_distance_m},
+                                "success_distance_m": p.success_distance_m,
+                                "reasoner": p.reasoner, "sync_llm": p.sync_llm},
                 });
                 let resp = client
                     .post(format!("{base}/v1/sessions"))
@@ -132,10 +146,11 @@ impl NavClient {
                     agent: None,
                     options: Some(pb::SessionOptions {
                         policy: Some(p.policy.to_string()),
-                        reasoner: None,
+                        reasoner: Some(p.reasoner.to_string()),
                         seed: Some(p.seed),
                         max_steps: Some(p.max_steps),
                         success_distance_m: Some(p.success_distance_m),
+                        sync_llm: Some(p.sync_llm),
                     }),
                 };
                 let s = client.clone().create_session(req).await.map_err(|s| {
@@ -143,6 +158,24 @@ impl NavClient {
                 })?;
                 Ok(s.into_inner().session_id)
             }
+        }
+    }
+
+    /// The session's reasoner traffic; `None` over gRPC, whose `Session` carries only the
+    /// LLM call count.
+    pub async fn reasoner_traffic(&self, id: &str) -> anyhow::Result<Option<ReasonerTraffic>> {
+        match self {
+            Self::Http { client, base } => {
+                let v: serde_json::Value = client
+                    .get(format!("{base}/v1/sessions/{id}"))
+                    .send()
+                    .await?
+                    .error_for_status()?
+                    .json()
+                    .await?;
+                Ok(Some(serde_json::from_value(v["reasoning"].clone())?))
+            }
+            Self::Grpc { .. } => Ok(None),
         }
     }
 

@@ -32,6 +32,10 @@ pub struct EpisodeResult {
     /// `[map, plan, total]` milliseconds the service reported per frame (timing.json only:
     /// wall times would break reproducibility of results.json).
     pub service_ms: Vec<[f64; 3]>,
+    /// With `--reasoner llm`: the session's LLM traffic and what the paper's per-step
+    /// uncached protocol would have sent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reasoner_traffic: Option<super::client::ReasonerTraffic>,
 }
 
 /// Success weighted by (normalised inverse) path length.

@@ -28,6 +28,8 @@ struct EpisodeRow<'a> {
     collided_with: &'a [String],
     service_errors: u32,
     end_reason: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reasoner_traffic: Option<&'a super::client::ReasonerTraffic>,
 }
 
 #[derive(Serialize)]
@@ -145,6 +147,7 @@ pub fn results_json(config: &RunConfig, results: &[EpisodeResult]) -> anyhow::Re
             collided_with: &r.collided_with,
             service_errors: r.service_errors,
             end_reason: &r.end_reason,
+            reasoner_traffic: r.reasoner_traffic.as_ref(),
         })
         .collect();
     rows.sort_by(|a, b| a.policy.cmp(b.policy).then(a.episode.id.cmp(&b.episode.id)));
@@ -325,6 +328,47 @@ fn box_corners(b: &super::scene::OrientedBox) -> [[f64; 2]; 4] {
         .map(|(x, y)| [cx + c * x - s * y, cy + s * x + c * y])
 }
 
+/// LLM traffic per policy (runs with `--reasoner llm`): questions dispatched to the
+/// endpoint for the sessions versus the requests the paper's per-step uncached protocol
+/// would have sent. Empty when no episode reported traffic.
+pub fn traffic_md(results: &[EpisodeResult]) -> String {
+    let mut per: std::collections::BTreeMap<&str, (u64, u64, u64, u64, u64)> = Default::default();
+    for r in results {
+        if let Some(t) = &r.reasoner_traffic {
+            let e = per.entry(r.policy.as_str()).or_default();
+            e.0 += 1;
+            e.1 += t.llm_calls;
+            e.2 += t.llm_questions;
+            e.3 += t.llm_fallbacks;
+            e.4 += t.uncached_protocol_requests;
+        }
+    }
+    if per.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "
+LLM traffic per episode (mean): questions dispatched to the endpoint, asked of the pool, embedded fallbacks, and the paper's per-step uncached protocol.
+
+| policy | episodes | dispatched | asked | fallbacks | uncached protocol | reduction |
+|---|---|---|---|---|---|---|
+",
+    );
+    for (policy, (n, calls, asked, fallbacks, naive)) in per {
+        let mean = |x: u64| x as f64 / n.max(1) as f64;
+        let _ = writeln!(
+            s,
+            "| {policy} | {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1}x |",
+            mean(calls),
+            mean(asked),
+            mean(fallbacks),
+            mean(naive),
+            naive as f64 / calls.max(1) as f64
+        );
+    }
+    s
+}
+
 /// Writes every output under `dir` and returns the Markdown summary.
 pub fn write_all(
     dir: &Path,
@@ -336,7 +380,8 @@ pub fn write_all(
     std::fs::create_dir_all(dir.join("maps"))?;
     let aggs = aggregates(config, results);
     std::fs::write(dir.join("results.json"), results_json(config, results)?)?;
-    let md = markdown(config, &aggs, wall_s);
+    let mut md = markdown(config, &aggs, wall_s);
+    md.push_str(&traffic_md(results));
     std::fs::write(dir.join("summary.md"), &md)?;
     let episodes = results.len();
     let stage = |k: usize| {

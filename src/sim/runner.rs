@@ -100,8 +100,31 @@ pub struct SimArgs {
     /// Write the houses used to this scene file.
     #[arg(long)]
     pub export_scenes: Option<PathBuf>,
+    /// Who answers the scene-graph policies' questions: `embedded` or `llm`.
+    #[arg(long, default_value = "embedded")]
+    pub reasoner: String,
+    /// With `--reasoner llm`: every frame waits for all its LLM answers (reproducible).
+    #[arg(long)]
+    pub sync_llm: bool,
+    /// The in-process server's LLM endpoint (ignored with --server).
+    #[command(flatten)]
+    pub llm: LlmEndpointArgs,
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// One OpenAI-compatible endpoint named on the command line (`sgnav sim`, `sgnav bench`).
+#[derive(Debug, Clone, clap::Args, Serialize)]
+pub struct LlmEndpointArgs {
+    /// OpenAI-compatible endpoint, e.g. http://127.0.0.1:8000/v1.
+    #[arg(long)]
+    pub llm_url: Option<String>,
+    #[arg(long, default_value = "default")]
+    pub llm_model: String,
+    /// Structured-output dialect: json_schema, json_object (llama-cpp-python's server) or
+    /// none.
+    #[arg(long, default_value = "json_schema")]
+    pub llm_dialect: String,
 }
 
 /// What was run, recorded in results.json so a run can be repeated exactly.
@@ -121,6 +144,14 @@ pub struct RunConfig {
     pub episodes_per_house: usize,
     pub detector: DetectorConfig,
     pub depth_noise_sigma_m_per_m: f32,
+    #[serde(default = "default_reasoner")]
+    pub reasoner: String,
+    #[serde(default)]
+    pub sync_llm: bool,
+}
+
+fn default_reasoner() -> String {
+    "embedded".to_string()
 }
 
 /// Rejects a policy list before anything runs, so an ablation never silently measures
@@ -249,6 +280,8 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
         episodes_per_house: per_house,
         detector: detector.clone(),
         depth_noise_sigma_m_per_m: args.depth_noise,
+        reasoner: args.reasoner.clone(),
+        sync_llm: args.sync_llm,
     };
     if !args.quiet {
         eprintln!(
@@ -270,6 +303,13 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
             let mut cfg = crate::config::Config::default();
             cfg.server.listen = "127.0.0.1:0".to_string();
             cfg.session.max_sessions = args.concurrency * 2 + 16;
+            if let Some(url) = &args.llm.llm_url {
+                cfg.llm.endpoints = vec![llm_endpoint(
+                    url,
+                    &args.llm.llm_model,
+                    &args.llm.llm_dialect,
+                )?];
+            }
             let cfg = Arc::new(cfg);
             let (listener, addr) = crate::api::bind(&cfg).await?;
             let (tx, rx) = tokio::sync::oneshot::channel::<()>();
@@ -355,8 +395,34 @@ pub async fn run(args: SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// An endpoint from the command line's `--llm-*` flags.
+pub fn llm_endpoint(
+    url: &str,
+    model: &str,
+    dialect: &str,
+) -> anyhow::Result<crate::llm::EndpointConfig> {
+    let dialect = match dialect {
+        "json_schema" => crate::llm::Dialect::JsonSchema,
+        "json_object" => crate::llm::Dialect::JsonObject,
+        "none" => crate::llm::Dialect::None,
+        other => {
+            anyhow::bail!("--llm-dialect {other:?}: expected json_schema, json_object or none")
+        }
+    };
+    Ok(crate::llm::EndpointConfig {
+        name: Some("cli".to_string()),
+        base_url: url.to_string(),
+        model: model.to_string(),
+        api_key: None,
+        dialect,
+        max_concurrent: 2,
+    })
+}
+
 fn sim_settings(args: &SimArgs, detector: &DetectorConfig) -> EpisodeSettings {
     EpisodeSettings {
+        reasoner: args.reasoner.clone(),
+        sync_llm: args.sync_llm,
         save_maps: args.save_maps.clone(),
         out: Some(args.out.clone()),
         width: args.width,
@@ -370,6 +436,8 @@ fn sim_settings(args: &SimArgs, detector: &DetectorConfig) -> EpisodeSettings {
 }
 
 pub struct EpisodeSettings {
+    pub reasoner: String,
+    pub sync_llm: bool,
     pub save_maps: Option<String>,
     pub out: Option<PathBuf>,
     pub width: u32,
@@ -542,6 +610,7 @@ fn finish(
         service_errors: o.service_errors,
         end_reason: o.end_reason,
         trajectory: o.trajectory,
+        reasoner_traffic: o.traffic,
     }
 }
 
@@ -563,6 +632,7 @@ impl Outcome {
             last: None,
             hits: Vec::new(),
             service_ms: Vec::new(),
+            traffic: None,
         }
     }
 }
@@ -580,6 +650,7 @@ struct Outcome {
     hits: Vec<String>,
     /// `[map, plan, total]` milliseconds the service reported, per frame.
     service_ms: Vec<[f64; 3]>,
+    traffic: Option<super::client::ReasonerTraffic>,
 }
 
 async fn run_episode(
@@ -616,6 +687,8 @@ pub(crate) async fn run_episode_with(
             seed: ep.seed,
             max_steps: sim.max_steps,
             success_distance_m: sim.success_m,
+            reasoner: &sim.reasoner,
+            sync_llm: sim.sync_llm,
         })
         .await?;
     let mut channel: EpisodeChannel = client.channel(&id).await?;
@@ -675,6 +748,9 @@ pub(crate) async fn run_episode_with(
     } else {
         None
     };
+    if sim.reasoner == "llm" {
+        o.traffic = client.reasoner_traffic(&id).await?;
+    }
     client.delete_session(&id).await;
     Ok((finish(&env, &ep, policy, sim, o), graph))
 }
@@ -793,6 +869,8 @@ mod tests {
 
     fn settings() -> EpisodeSettings {
         EpisodeSettings {
+            reasoner: "embedded".to_string(),
+            sync_llm: false,
             save_maps: None,
             out: None,
             width: 16,
@@ -849,6 +927,7 @@ mod tests {
             last: None,
             hits: Vec::new(),
             service_ms: Vec::new(),
+            traffic: None,
         };
         for a in script
             .iter()
@@ -900,6 +979,7 @@ mod tests {
             trajectory: vec![],
             hits: Vec::new(),
             service_ms: Vec::new(),
+            traffic: None,
             last: Some(Answer {
                 action: "stop".into(),
                 mode: "done".into(),

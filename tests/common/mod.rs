@@ -156,3 +156,30 @@ pub async fn create_session(
     let v: Value = resp.json().await.expect("session json");
     v["session_id"].as_str().expect("session_id").to_string()
 }
+
+/// Posts frame `seq` of `robot` in `room` and returns the decision; panics on any status
+/// but 200.
+pub async fn post_frame(
+    client: &reqwest::Client,
+    server: &TestServer,
+    id: &str,
+    seq: u64,
+    robot: &Robot,
+    room: &Room,
+) -> Value {
+    let resp = client
+        .post(server.url(&format!("/v1/sessions/{id}/frames")))
+        .json(&frame_json(seq, robot, room, &camera()))
+        .send()
+        .await
+        .expect("post frame");
+    assert_eq!(
+        resp.status(),
+        200,
+        "frame {seq}: {}",
+        resp.text().await.unwrap_or_default()
+    );
+    let d: Value = resp.json().await.expect("decision json");
+    assert_eq!(d["seq"], seq);
+    d
+}

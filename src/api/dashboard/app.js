@@ -392,6 +392,8 @@
         ['frames', i.frames ?? DASH, 'frames'],
         ['last decision', isNum(i.last_decision_at_s) ? `${fmtClock(i.last_decision_at_s)} (${fmtAgo(i.last_decision_at_s)})` : DASH, 'last_decision'],
         ['LLM calls', fmtCount(i.reasoning?.llm_calls), 'llm_calls'],
+        ['LLM fallbacks', fmtCount(i.reasoning?.llm_fallbacks), 'llm_fallbacks'],
+        ['uncached protocol', fmtCount(i.reasoning?.uncached_protocol_requests), 'uncached_protocol_requests'],
         ['cache hit rate', fmtRate(i.reasoning?.cache_hit_rate), 'cache_hit_rate'],
       ]);
     }
@@ -547,7 +549,7 @@
           el(
             'li',
             { class: 'subgraph' },
-            el('div', { class: 'sg-head' }, el('strong', { text: nodeLabel(sg.center) }), ` · ${(sg.nodes || []).length} nodes · ${(sg.edges || []).length} edges · ${fmt(sg.distance_m)} m`),
+            el('div', { class: 'sg-head' }, el('strong', { text: nodeLabel(sg.center) }), ` · ${(sg.nodes || []).length} nodes · ${(sg.edges || []).length} edges · ${fmt(sg.distance_m)} m · ${sg.provenance === 'llm' ? 'LLM' : 'embedded'}`),
             el('div', { class: 'sg-reason', text: sg.reason || '' }),
           ),
         );

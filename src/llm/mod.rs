@@ -1,0 +1,18 @@
+//! The shared LLM layer: OpenAI-compatible endpoints behind one pool that every session
+//! uses. It knows questions and answers, not scene graphs: the reasoning layer turns graph
+//! content into [`Query`] values and reads [`Reply`] values back.
+
+mod breaker;
+mod cache;
+pub mod client;
+pub mod config;
+pub mod metrics;
+mod pool;
+pub mod prompts;
+pub mod query;
+mod queue;
+
+pub use config::{Dialect, EndpointConfig, LlmConfig};
+pub use metrics::LlmMetrics;
+pub use pool::{LlmError, LlmPool, PoolStatus, SessionLlmStats, Ticket};
+pub use query::{Priority, Query, Reply, SubgraphText};
