@@ -426,14 +426,15 @@ components:
         misses: { type: integer }
     ReasoningStats:
       type: object
-      required: [llm_calls, llm_questions, llm_answered, llm_cache_hits, llm_failed, llm_fallbacks, uncached_protocol_requests, chains_run, cache_hits]
+      required: [llm_calls, llm_questions, llm_answered, llm_cache_hits, llm_failed, llm_fallbacks, llm_stand_in_scores, uncached_protocol_requests, chains_run, cache_hits]
       properties:
         llm_calls: { type: integer, description: 'Questions the LLM pool dispatched to an endpoint for this session (0 with the embedded reasoner); edge pairs merged into one prompt count one each' }
         llm_questions: { type: integer, description: Questions asked of the LLM pool, however answered }
         llm_answered: { type: integer, description: 'Questions answered by the LLM (request, cache or shared in-flight request)' }
         llm_cache_hits: { type: integer, description: Questions answered at once from the pool cache (shared by all sessions) }
         llm_failed: { type: integer, description: 'Questions that failed: deadline, breaker open, endpoint error, invalid reply' }
-        llm_fallbacks: { type: integer, description: 'Answers the embedded reasoner gave in the LLM''s place: a question failed, or a decision used a stand-in score because the LLM''s answer was not back by the deadline' }
+        llm_fallbacks: { type: integer, description: Questions the embedded reasoner answered because the LLM's failed }
+        llm_stand_in_scores: { type: integer, description: 'Subgraph scores, summed over decisions, that were the embedded reasoner''s stand-in for an LLM answer not back by the decision deadline (or failed)' }
         uncached_protocol_requests: { type: integer, description: 'Requests the paper''s per-step uncached protocol would have sent so far (one per object pair, four per subgraph and one per room at every step)' }
         chains_run: { type: integer, description: Subgraph chains of thought answered by the reasoner }
         cache_hits: { type: integer, description: Subgraph chains of thought answered from the signature cache }

@@ -61,6 +61,7 @@ pub struct LlmMetrics {
     pub singleflight_joins: Counter,
     pub questions_failed: Family<ReasonLabels, Counter>,
     pub fallbacks: Family<ReasonLabels, Counter>,
+    pub stand_in_scores: Counter,
     pub batch_pairs: Histogram,
     pub batch_sessions: Histogram,
 }
@@ -94,6 +95,7 @@ impl LlmMetrics {
             singleflight_joins: Counter::default(),
             questions_failed: Family::default(),
             fallbacks: Family::default(),
+            stand_in_scores: Counter::default(),
             batch_pairs: count_histogram(),
             batch_sessions: count_histogram(),
         };
@@ -156,8 +158,13 @@ impl LlmMetrics {
         );
         r.register(
             "llm_fallbacks",
-            "Answers taken from the embedded reasoner instead of the LLM, by reason",
+            "Questions answered by the embedded reasoner because the LLM's failed, by reason",
             m.fallbacks.clone(),
+        );
+        r.register(
+            "llm_stand_in_scores",
+            "Subgraph scores decisions took from the embedded reasoner while the LLM's answer was outstanding or failed",
+            m.stand_in_scores.clone(),
         );
         r.register(
             "llm_batch_pairs",

@@ -311,15 +311,29 @@ impl LlmPool {
     /// Asks `query` for `session`. Answered from the cache, joined to an identical question
     /// in flight, or queued; errors (queue full, breaker open) land in the ticket at once.
     pub fn submit(&self, session: &str, query: Query, notify: Arc<Notify>) -> Ticket {
+        self.submit_with_lifetime(session, query, notify, None)
+    }
+
+    /// [`LlmPool::submit`] with the question's lifetime given instead of the configured
+    /// one (a `sync_llm` session waits as long as its sync timeout).
+    pub fn submit_with_lifetime(
+        &self,
+        session: &str,
+        query: Query,
+        notify: Arc<Notify>,
+        lifetime: Option<Duration>,
+    ) -> Ticket {
         let inner = &self.inner;
         if inner.shutdown.is_cancelled() {
             return Ticket::filled(Err(LlmError::ShuttingDown), notify);
         }
         let priority = query.priority();
         let deadline = Instant::now()
-            + Duration::from_millis(match priority {
-                Priority::Decision => inner.cfg.request_deadline_ms,
-                Priority::Edge => inner.cfg.edge_deadline_ms,
+            + lifetime.unwrap_or_else(|| {
+                Duration::from_millis(match priority {
+                    Priority::Decision => inner.cfg.request_deadline_ms,
+                    Priority::Edge => inner.cfg.edge_deadline_ms,
+                })
             });
         let mut st = lock(&inner.state);
         st.sessions
@@ -388,6 +402,12 @@ impl LlmPool {
             .entry(session.to_string())
             .or_default()
             .fallbacks += 1;
+    }
+
+    /// Counts subgraph scores that decisions took from the embedded reasoner while the
+    /// LLM's answer was outstanding or failed.
+    pub fn record_stand_ins(&self, n: u64) {
+        self.inner.metrics.stand_in_scores.inc_by(n);
     }
 
     pub fn session_stats(&self, session: &str) -> SessionLlmStats {

@@ -57,10 +57,11 @@ pub struct LlmTraffic {
     pub questions: u64,
     pub answered: u64,
     pub failed: u64,
-    /// Answers the embedded reasoner gave because an LLM question failed.
+    /// Questions the embedded reasoner answered because the LLM's failed (deadline,
+    /// breaker, endpoint error, invalid reply, full queue).
     pub fallbacks: u64,
-    /// Subgraph scores in decisions that were the embedded reasoner's stand-in because the
-    /// LLM's answer was not back by the decision deadline.
+    /// Subgraph scores in decisions that were the embedded reasoner's stand-in for an LLM
+    /// answer not (or not successfully) back, summed over decisions.
     pub deadline_stand_ins: u64,
 }
 
@@ -70,6 +71,8 @@ pub struct LlmReasoner {
     fallback: EmbeddedReasoner,
     notify: Arc<Notify>,
     retry_failed_after: Duration,
+    /// Question lifetime for `sync_llm` sessions (their sync timeout); `None`: the pool's.
+    lifetime: Option<Duration>,
     state: Mutex<State>,
 }
 
@@ -78,9 +81,13 @@ fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
 }
 
 impl LlmReasoner {
-    pub fn new(pool: LlmPool, session: &str, fallback: EmbeddedReasoner) -> Self {
+    /// `sync` sessions give their questions the sync timeout as lifetime, since their
+    /// frames wait for the answers anyway.
+    pub fn new(pool: LlmPool, session: &str, fallback: EmbeddedReasoner, sync: bool) -> Self {
         let retry_failed_after = Duration::from_millis(pool.config().retry_failed_after_ms);
+        let lifetime = sync.then(|| Duration::from_millis(pool.config().sync_timeout_ms));
         Self {
+            lifetime,
             pool,
             session: session.to_string(),
             fallback,
@@ -153,9 +160,12 @@ impl LlmReasoner {
             st.failed.remove(&query);
         }
         st.traffic.questions += 1;
-        let ticket = self
-            .pool
-            .submit(&self.session, query.clone(), self.notify.clone());
+        let ticket = self.pool.submit_with_lifetime(
+            &self.session,
+            query.clone(),
+            self.notify.clone(),
+            self.lifetime,
+        );
         match ticket.result() {
             Some(r) => self.settle(&mut st, query, r, now),
             None => {
@@ -184,15 +194,12 @@ impl LlmReasoner {
             Err(e) => {
                 tracing::debug!(session_id = %self.session, kind = query.kind(), error = %e, "LLM question failed; the embedded reasoner answers");
                 st.traffic.failed += 1;
+                st.traffic.fallbacks += 1;
+                self.pool.record_fallback(&self.session, e.label());
                 st.failed.insert(query, now);
                 Step::Failed
             }
         }
-    }
-
-    fn count_fallback(&self, reason: &'static str) {
-        lock(&self.state).traffic.fallbacks += 1;
-        self.pool.record_fallback(&self.session, reason);
     }
 
     /// Counts stand-in answers a decision used because the LLM's were not back by the
@@ -202,9 +209,7 @@ impl LlmReasoner {
             return;
         }
         lock(&self.state).traffic.deadline_stand_ins += n;
-        for _ in 0..n {
-            self.pool.record_fallback(&self.session, "deadline");
-        }
+        self.pool.record_stand_ins(n);
     }
 
     /// Runs the chain as far as the answers go; `None` while a step is pending, `Err` when
@@ -314,9 +319,6 @@ impl Reasoner for LlmReasoner {
                 provenance: Provenance::Rule,
             };
         }
-        if fell_back {
-            self.count_fallback("relation_failed");
-        }
         Judged::settled(
             out,
             if fell_back {
@@ -342,30 +344,22 @@ impl Reasoner for LlmReasoner {
                 settled: false,
                 provenance: Provenance::Rule,
             },
-            Step::Failed | Step::Ready(_) => {
-                self.count_fallback("failed");
-                Judged {
-                    value: stand_in(),
-                    settled: false,
-                    provenance: Provenance::Rule,
-                }
-            }
+            Step::Failed | Step::Ready(_) => Judged {
+                value: stand_in(),
+                settled: false,
+                provenance: Provenance::Rule,
+            },
         }
     }
 
     fn chain_of_thought(&self, subgraph: &Subgraph, goal: &str) -> Judged<CotAnswer> {
         match self.llm_chain(subgraph, goal) {
             Ok(Some(answer)) => Judged::settled(answer, Provenance::Llm),
-            other => {
-                if other.is_err() {
-                    self.count_fallback("failed");
-                }
-                Judged {
-                    value: table_chain_of_thought(&self.fallback, subgraph, goal),
-                    settled: false,
-                    provenance: Provenance::Rule,
-                }
-            }
+            _ => Judged {
+                value: table_chain_of_thought(&self.fallback, subgraph, goal),
+                settled: false,
+                provenance: Provenance::Rule,
+            },
         }
     }
 }

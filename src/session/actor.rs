@@ -88,9 +88,11 @@ pub struct ReasoningStats {
     pub llm_cache_hits: u64,
     /// Questions that failed (deadline, breaker open, endpoint error, invalid reply).
     pub llm_failed: u64,
-    /// Answers the embedded reasoner gave in the LLM's place: because a question failed, or
-    /// as a subgraph score in a decision made before the LLM's answer was back.
+    /// Questions the embedded reasoner answered because the LLM's failed.
     pub llm_fallbacks: u64,
+    /// Subgraph scores, summed over decisions, that were the embedded reasoner's stand-in
+    /// for an LLM answer not back by the decision deadline (or failed).
+    pub llm_stand_in_scores: u64,
     /// Requests the paper's per-step, uncached protocol would have sent by now.
     pub uncached_protocol_requests: u64,
     /// Subgraph chains of thought answered by the reasoner.
@@ -387,7 +389,8 @@ impl Actor {
                 i.reasoning.llm_answered = traffic.answered;
                 i.reasoning.llm_cache_hits = pool.cache_hits;
                 i.reasoning.llm_failed = traffic.failed;
-                i.reasoning.llm_fallbacks = traffic.fallbacks + traffic.deadline_stand_ins;
+                i.reasoning.llm_fallbacks = traffic.fallbacks;
+                i.reasoning.llm_stand_in_scores = traffic.deadline_stand_ins;
             }
             i.reasoning.uncached_protocol_requests = uncached;
             i.reasoning.chains_run = chains_run;

@@ -208,6 +208,7 @@ impl Registry {
                 pool.clone(),
                 &id,
                 self.embedded.clone(),
+                spec.options.sync_llm,
             ))),
             (crate::navigation::Reasoner::Llm, None) => {
                 return Err(CreateError::Internal(

@@ -85,6 +85,8 @@ pub struct ReasonerTraffic {
     pub llm_calls: u64,
     pub llm_questions: u64,
     pub llm_fallbacks: u64,
+    #[serde(default)]
+    pub llm_stand_in_scores: u64,
     pub uncached_protocol_requests: u64,
 }
 

@@ -348,7 +348,7 @@ pub fn traffic_md(results: &[EpisodeResult]) -> String {
     }
     let mut s = String::from(
         "
-LLM traffic per episode (mean): questions dispatched to the endpoint, asked of the pool, embedded fallbacks, and the paper's per-step uncached protocol.
+LLM traffic per episode (mean): questions dispatched to the endpoint, distinct questions asked of the pool, questions the embedded reasoner answered because the LLM failed, and the paper's per-step uncached protocol.
 
 | policy | episodes | dispatched | asked | fallbacks | uncached protocol | reduction |
 |---|---|---|---|---|---|---|
