@@ -212,9 +212,9 @@ impl LlmReasoner {
         self.pool.record_stand_ins(n);
     }
 
-    /// Runs the chain as far as the answers go; `None` while a step is pending, `Err` when
-    /// a step failed.
-    fn llm_chain(&self, sg: &Subgraph, goal: &str) -> Result<Option<CotAnswer>, ()> {
+    /// Runs the chain as far as the answers go; `None` while a step is pending or after one
+    /// failed (the embedded reasoner stands in either way).
+    fn llm_chain(&self, sg: &Subgraph, goal: &str) -> Option<CotAnswer> {
         let object = sg.center_label.clone();
         let subgraph = SubgraphText {
             nodes: sg.nodes.iter().map(|n| n.label.clone()).collect(),
@@ -230,21 +230,21 @@ impl LlmReasoner {
         });
         let (d1, reason1) = match step1 {
             Step::Ready(Reply::Distance { distance_m, reason }) => (distance_m, reason),
-            Step::Failed | Step::Ready(_) => return Err(()),
-            Step::Pending => return Ok(None),
+            Step::Failed | Step::Ready(_) => return None,
+            Step::Pending => return None,
         };
         let question = match step2 {
             Step::Ready(Reply::Question(q)) => q,
-            Step::Failed | Step::Ready(_) => return Err(()),
-            Step::Pending => return Ok(None),
+            Step::Failed | Step::Ready(_) => return None,
+            Step::Pending => return None,
         };
         let answer = match self.resolve(Query::Answer {
             subgraph: subgraph.clone(),
             question: question.clone(),
         }) {
             Step::Ready(Reply::Answer(a)) => a,
-            Step::Failed | Step::Ready(_) => return Err(()),
-            Step::Pending => return Ok(None),
+            Step::Failed | Step::Ready(_) => return None,
+            Step::Pending => return None,
         };
         let (d4, reason4) = match self.resolve(Query::SubgraphDistance {
             subgraph,
@@ -255,16 +255,16 @@ impl LlmReasoner {
             answer: answer.clone(),
         }) {
             Step::Ready(Reply::Distance { distance_m, reason }) => (distance_m, reason),
-            Step::Failed | Step::Ready(_) => return Err(()),
-            Step::Pending => return Ok(None),
+            Step::Failed | Step::Ready(_) => return None,
+            Step::Pending => return None,
         };
-        Ok(Some(CotAnswer {
+        Some(CotAnswer {
             distance_m: clamp_distance_m(d4),
             reason: format!(
                 "(1) a {goal} is about {d1:.1} m from a {object}: {reason1} (2) asked: \
                  {question} (3) answered: {answer} (4) {d4:.1} m: {reason4}"
             ),
-        }))
+        })
     }
 }
 
@@ -354,8 +354,8 @@ impl Reasoner for LlmReasoner {
 
     fn chain_of_thought(&self, subgraph: &Subgraph, goal: &str) -> Judged<CotAnswer> {
         match self.llm_chain(subgraph, goal) {
-            Ok(Some(answer)) => Judged::settled(answer, Provenance::Llm),
-            _ => Judged {
+            Some(answer) => Judged::settled(answer, Provenance::Llm),
+            None => Judged {
                 value: table_chain_of_thought(&self.fallback, subgraph, goal),
                 settled: false,
                 provenance: Provenance::Rule,
