@@ -435,7 +435,7 @@ components:
         llm_failed: { type: integer, description: 'Questions that failed: deadline, breaker open, endpoint error, invalid reply' }
         llm_fallbacks: { type: integer, description: Questions the embedded reasoner answered because the LLM's failed }
         llm_stand_in_scores: { type: integer, description: 'Subgraph scores, summed over decisions, that were the embedded reasoner''s stand-in for an LLM answer not back by the decision deadline (or failed)' }
-        uncached_protocol_requests: { type: integer, description: 'Requests the paper''s per-step uncached protocol would have sent so far (one per object pair, four per subgraph and one per room at every step)' }
+        uncached_protocol_requests: { type: integer, description: 'Requests the paper''s protocol would have sent so far without a cache: one batched edge prompt per frame with new objects, plus four chain-of-thought prompts per subgraph on every frame whose decision used subgraph scores (explore frames; re-perception frames under sgnav). No room prompts. Zero for fbe and random-frontier' }
         chains_run: { type: integer, description: Subgraph chains of thought answered by the reasoner }
         cache_hits: { type: integer, description: Subgraph chains of thought answered from the signature cache }
         cache_hit_rate: { type: [number, 'null'] }
@@ -560,6 +560,15 @@ components:
         observations: { type: integer }
         position: { $ref: '#/components/schemas/Point2' }
         distance_m: { type: number, description: Top-down distance from the agent to the object footprint }
+    GoalRejection:
+      type: object
+      description: A goal candidate the navigator gave up on at this frame
+      required: [node_id, label, position, reason]
+      properties:
+        node_id: { type: string }
+        label: { type: string }
+        position: { $ref: '#/components/schemas/Point2' }
+        reason: { type: string }
     Timings:
       type: object
       required: [decode, map, graph, reason, plan, total]
@@ -589,6 +598,10 @@ components:
         target: { $ref: '#/components/schemas/Target' }
         explanation: { $ref: '#/components/schemas/Explanation' }
         goal_candidate: { $ref: '#/components/schemas/GoalCandidate' }
+        goal_rejections:
+          type: array
+          description: Candidates given up at this frame; absent when none
+          items: { $ref: '#/components/schemas/GoalRejection' }
         frontiers:
           type: array
           items: { $ref: '#/components/schemas/FrontierInfo' }

@@ -97,6 +97,9 @@ pub struct BenchArgs {
     pub llm_episodes: String,
     #[arg(long, default_value_t = 150)]
     pub llm_max_steps: u32,
+    /// With --llm-url: skip the batched-versus-per-pair edge table.
+    #[arg(long)]
+    pub llm_skip_relations: bool,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -588,6 +591,7 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
             pair_sample: args.llm_pair_sample,
             episodes_suite: (args.llm_episodes != "none").then(|| args.llm_episodes.clone()),
             max_steps: args.llm_max_steps,
+            skip_relations: args.llm_skip_relations,
         })
         .await;
     }

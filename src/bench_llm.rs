@@ -4,7 +4,10 @@
 //!    objects with the batched edge prompt versus one prompt per pair.
 //! 2. LLM requests per episode: simulator episodes under `reasoner: llm` (sync, so every
 //!    answer is the LLM's) with the pool's caches and incremental re-evaluation, against
-//!    the count the paper's per-step uncached protocol would send.
+//!    the count the paper's protocol would send without a cache. It runs twice: every
+//!    episode on its own in-process server (a cold pool: nothing cached by an earlier
+//!    session), then all episodes on one server (the pool's caches shared across episodes),
+//!    so the share of the reduction that comes from sharing is visible.
 
 use crate::llm::client::complete;
 use crate::llm::prompts::{edge_prompt, parse_edge_reply};
@@ -50,6 +53,8 @@ pub struct LlmBenchArgs {
     pub pair_sample: usize,
     pub episodes_suite: Option<String>,
     pub max_steps: u32,
+    /// Skip the edge-relation table (it takes the longest on a CPU model).
+    pub skip_relations: bool,
 }
 
 fn label(i: usize) -> String {
@@ -142,11 +147,15 @@ struct SimCli {
     sim: crate::sim::runner::SimArgs,
 }
 
-async fn episodes(args: &LlmBenchArgs, suite: &str) -> anyhow::Result<()> {
+async fn episodes(args: &LlmBenchArgs, suite: &str, cold: bool) -> anyhow::Result<()> {
     use clap::Parser;
-    let out = std::env::temp_dir().join(format!("sgnav-bench-llm-{}", std::process::id()));
+    let out = std::env::temp_dir().join(format!(
+        "sgnav-bench-llm-{}-{}",
+        std::process::id(),
+        if cold { "cold" } else { "shared" }
+    ));
     let max_steps = args.max_steps.to_string();
-    let argv = [
+    let mut argv = vec![
         "sim",
         "--suite",
         suite,
@@ -169,9 +178,18 @@ async fn episodes(args: &LlmBenchArgs, suite: &str) -> anyhow::Result<()> {
         "--out",
         out.to_str().unwrap_or("sgnav-bench-llm"),
     ];
+    if cold {
+        argv.push("--server-per-episode");
+    }
     let cli = SimCli::try_parse_from(argv)?;
     println!(
-        "\nLLM requests per episode: `sgnav sim --suite {suite} --policies sgnav --reasoner llm --sync-llm --max-steps {max_steps}` against {}",
+        "\nLLM requests per episode, {}: `sgnav sim --suite {suite} --policies sgnav --reasoner llm --sync-llm --max-steps {max_steps}{}` against {}",
+        if cold {
+            "cold pool (one server per episode, no cache shared with earlier episodes)"
+        } else {
+            "shared pool (one server for all episodes)"
+        },
+        if cold { " --server-per-episode" } else { "" },
         args.url
     );
     crate::sim::runner::run(cli.sim).await?;
@@ -194,9 +212,12 @@ pub async fn run(args: LlmBenchArgs) -> anyhow::Result<()> {
         dialect: args.dialect,
         max_concurrent: 1,
     };
-    relation_table(&args, &ep).await?;
+    if !args.skip_relations {
+        relation_table(&args, &ep).await?;
+    }
     if let Some(suite) = &args.episodes_suite {
-        episodes(&args, suite).await?;
+        episodes(&args, suite, true).await?;
+        episodes(&args, suite, false).await?;
     }
     Ok(())
 }

@@ -175,6 +175,16 @@ pub fn decision(d: &Decision) -> pb::Decision {
             position: Some(point2(g.position)),
             distance_m: g.distance_m,
         }),
+        goal_rejections: d
+            .goal_rejections
+            .iter()
+            .map(|r| pb::GoalRejection {
+                node_id: r.node_id.clone(),
+                label: r.label.clone(),
+                position: Some(point2(r.position)),
+                reason: r.reason.clone(),
+            })
+            .collect(),
         timings_ms: Some(pb::Timings {
             decode: d.timings_ms.decode,
             map: d.timings_ms.map,

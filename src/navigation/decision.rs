@@ -131,6 +131,17 @@ pub struct GoalCandidate {
     pub distance_m: f64,
 }
 
+/// A goal candidate the navigator gave up on at this frame, and why (e.g. re-perception
+/// did not reach its credibility threshold, or it was not seen again up close).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalRejection {
+    pub node_id: String,
+    pub label: String,
+    /// World `[x, y]` of the object's centre, metres.
+    pub position: [f64; 2],
+    pub reason: String,
+}
+
 /// A frontier the planner could reach this frame, with the score it was ranked by
 /// (SG-Nav's Σ P_sub / D, or 1 / distance for the distance-only policies).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -171,6 +182,9 @@ pub struct Decision {
     pub explanation: Explanation,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal_candidate: Option<GoalCandidate>,
+    /// Candidates given up at this frame (absent when none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub goal_rejections: Vec<GoalRejection>,
     /// Reachable frontiers and their scores when exploring (empty otherwise).
     #[serde(default)]
     pub frontiers: Vec<FrontierInfo>,

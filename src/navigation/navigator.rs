@@ -2,8 +2,8 @@
 //! It is synchronous and owned by exactly one actor, so it needs no locking.
 
 use super::decision::{
-    Action, Decision, Explanation, FrontierInfo, GoalCandidate, Mode, SubgraphExplanation, Target,
-    TargetKind, Timings,
+    Action, Decision, Explanation, FrontierInfo, GoalCandidate, GoalRejection, Mode,
+    SubgraphExplanation, Target, TargetKind, Timings,
 };
 use super::goal::{GoalObject, best_candidate};
 use super::policy::Policy;
@@ -110,6 +110,8 @@ pub struct Navigator {
     candidates: Vec<GoalObject>,
     /// Candidates given up, with why.
     rejected: Vec<(u32, String)>,
+    /// Candidates given up at the frame being decided, for its decision.
+    rejected_this_frame: Vec<GoalRejection>,
     cot: CotCache,
     scores: Vec<SubgraphScore>,
     scores_version: Option<u64>,
@@ -128,6 +130,10 @@ pub struct Navigator {
     /// Relation batches whose answers are not all in yet.
     waiting_batches: Vec<crate::graph::RelationBatch>,
     uncached_protocol_requests: u64,
+    /// The frame being decided registered new objects (the paper sends an edge prompt).
+    new_objects_this_frame: bool,
+    /// The frame being decided accumulated re-perception credibility from subgraph scores.
+    reperceived_this_frame: bool,
 }
 
 /// A frame after [`Navigator::ingest`], waiting for its decision.
@@ -175,6 +181,7 @@ impl Navigator {
             goal_canonical,
             candidates: Vec::new(),
             rejected: Vec::new(),
+            rejected_this_frame: Vec::new(),
             cot: CotCache::default(),
             scores: Vec::new(),
             scores_version: None,
@@ -187,6 +194,8 @@ impl Navigator {
             approach: None,
             waiting_batches: Vec::new(),
             uncached_protocol_requests: 0,
+            new_objects_this_frame: false,
+            reperceived_this_frame: false,
         })
     }
 
@@ -263,10 +272,7 @@ impl Navigator {
     pub fn reason(&mut self) {
         let reasoner = self.reasoner.clone();
         let fresh = self.graph.take_pending_relation_requests();
-        self.uncached_protocol_requests += fresh
-            .iter()
-            .map(|b| b.request.pairs.len() as u64)
-            .sum::<u64>();
+        self.new_objects_this_frame |= !fresh.is_empty();
         self.waiting_batches.extend(fresh);
         let mut still_waiting = Vec::new();
         for b in std::mem::take(&mut self.waiting_batches) {
@@ -298,16 +304,26 @@ impl Navigator {
     /// Phase 3: the decision, from the map, the graph and the scores as they stand.
     pub fn conclude(&mut self, ingested: Ingested) -> Decision {
         let plan_started = Instant::now();
-        if self.uses_scene_graph() && ingested.map_ok.is_ok() {
-            // The paper's per-step protocol asks all four chain-of-thought prompts for every
-            // subgraph and every room's type again at every step, uncached.
-            self.uncached_protocol_requests +=
-                4 * self.scores.len() as u64 + self.graph.rooms().len() as u64;
-        }
+        let map_ok = ingested.map_ok.is_ok();
         let mut decision = match ingested.map_ok {
             Ok(()) => self.decide(ingested.pose),
             Err(reason) => self.finish(reason),
         };
+        if self.uses_scene_graph() && map_ok {
+            // The paper's protocol, uncached: one batched edge prompt on a frame with new
+            // objects, and the four chain-of-thought prompts for every subgraph on a frame
+            // whose decision rests on subgraph scores (choosing a frontier, or accumulating
+            // re-perception credibility). No room prompts; look-around, approach and done
+            // frames ask nothing.
+            let cot_frame = decision.mode == Mode::Explore || self.reperceived_this_frame;
+            self.uncached_protocol_requests += u64::from(self.new_objects_this_frame);
+            if cot_frame {
+                self.uncached_protocol_requests += 4 * self.scores.len() as u64;
+            }
+        }
+        self.new_objects_this_frame = false;
+        self.reperceived_this_frame = false;
+        decision.goal_rejections = std::mem::take(&mut self.rejected_this_frame);
         decision.seq = ingested.seq;
         decision.step = self.step;
         decision.timings_ms = Timings {
@@ -329,8 +345,10 @@ impl Navigator {
         self.scores.iter().filter(|s| !s.settled).count() as u64
     }
 
-    /// Requests the paper's per-step, uncached protocol would have made so far: one per
-    /// object pair, four per subgraph and one per room at every step.
+    /// Requests the paper's protocol would have sent so far without any cache: one batched
+    /// edge prompt per frame that registered new objects, plus four chain-of-thought prompts
+    /// per subgraph on every frame whose decision used subgraph scores (explore frames, and
+    /// re-perception frames under `sgnav`). Only the scene-graph policies count.
     pub fn uncached_protocol_requests(&self) -> u64 {
         self.uncached_protocol_requests
     }
@@ -451,6 +469,7 @@ impl Navigator {
                 subgraphs: Vec::new(),
             },
             goal_candidate: None,
+            goal_rejections: Vec::new(),
             frontiers: Vec::new(),
             timings_ms: Timings::default(),
         }
@@ -515,6 +534,14 @@ impl Navigator {
 
     fn reject(&mut self, id: u32, reason: String) {
         if !self.rejected.iter().any(|(r, _)| *r == id) {
+            if let Some(o) = self.candidates.iter().find(|o| o.id == id) {
+                self.rejected_this_frame.push(GoalRejection {
+                    node_id: o.node_id.clone(),
+                    label: o.label.clone(),
+                    position: [f64::from(o.centroid_m[0]), f64::from(o.centroid_m[1])],
+                    reason: reason.clone(),
+                });
+            }
             self.rejected.push((id, reason));
         }
         if self.reperception.is_some_and(|(r, _, _)| r == id) {
@@ -564,6 +591,7 @@ impl Navigator {
             _ => (0, 0.0),
         };
         let n = n + 1;
+        self.reperceived_this_frame = true;
         let seen_now = obj.last_step == self.step;
         let s_k = if seen_now {
             obj.confidence

@@ -93,7 +93,8 @@ pub struct ReasoningStats {
     /// Subgraph scores, summed over decisions, that were the embedded reasoner's stand-in
     /// for an LLM answer not back by the decision deadline (or failed).
     pub llm_stand_in_scores: u64,
-    /// Requests the paper's per-step, uncached protocol would have sent by now.
+    /// Requests the paper's protocol would have sent by now without a cache (see
+    /// `Navigator::uncached_protocol_requests`).
     pub uncached_protocol_requests: u64,
     /// Subgraph chains of thought answered by the reasoner.
     pub chains_run: u64,

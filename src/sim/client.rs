@@ -41,13 +41,24 @@ pub struct FramePayload {
     pub detections: Vec<DetectionPayload>,
 }
 
+/// A candidate the service gave up on, as the decision reported it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rejection {
+    pub label: String,
+    pub position: [f64; 2],
+    pub reason: String,
+}
+
 /// The parts of a decision the simulator acts on and reports.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Answer {
     pub action: String,
     pub mode: String,
     pub target_kind: String,
+    /// World `[x, y]` of the target, when it has one.
+    pub target_position: Option<[f64; 2]>,
     pub summary: String,
+    pub rejections: Vec<Rejection>,
     /// The service's own per-stage times for this frame, milliseconds.
     pub map_ms: f64,
     pub plan_ms: f64,
@@ -337,7 +348,17 @@ impl EpisodeChannel {
                     action: d.action.as_str().to_string(),
                     mode: d.mode.as_str().to_string(),
                     target_kind: d.target.kind.as_str().to_string(),
+                    target_position: d.target.position,
                     summary: d.explanation.summary,
+                    rejections: d
+                        .goal_rejections
+                        .into_iter()
+                        .map(|r| Rejection {
+                            label: r.label,
+                            position: r.position,
+                            reason: r.reason,
+                        })
+                        .collect(),
                     map_ms: d.timings_ms.map,
                     plan_ms: d.timings_ms.plan,
                     total_ms: d.timings_ms.total,
@@ -384,11 +405,25 @@ impl EpisodeChannel {
                 match resp.result {
                     Some(pb::navigate_response::Result::Decision(d)) => {
                         let t = d.timings_ms.unwrap_or_default();
+                        let target = d.target.unwrap_or_default();
                         Ok(Answer {
                             action: d.action,
                             mode: d.mode,
-                            target_kind: d.target.map(|t| t.kind).unwrap_or_default(),
+                            target_kind: target.kind,
+                            target_position: target.position.map(|p| [p.x, p.y]),
                             summary: d.explanation.map(|e| e.summary).unwrap_or_default(),
+                            rejections: d
+                                .goal_rejections
+                                .into_iter()
+                                .map(|r| {
+                                    let p = r.position.unwrap_or_default();
+                                    Rejection {
+                                        label: r.label,
+                                        position: [p.x, p.y],
+                                        reason: r.reason,
+                                    }
+                                })
+                                .collect(),
                             map_ms: t.map,
                             plan_ms: t.plan,
                             total_ms: t.total,

@@ -23,9 +23,28 @@
 //!   0.05 and ~300-500 steps per episode that is 15-25 false goal frames per episode, mostly on
 //!   a few instances: enough to fool a navigator that trusts one detection a few times.
 //!
+//! * **Persistent look-alike.** Per episode, with probability `lookalike_episode_prob`, up to
+//!   `lookalike_instances` objects of the house whose category looks like the goal
+//!   (`lookalikes`, data in `lookalikes.json` with the reason for each pair) are chosen by a
+//!   seeded hash. In every frame where such an object is visible and not missed, it is reported
+//!   *as the goal* with probability `lookalike_frame_prob`, at a true-like score
+//!   (Normal(`score_mean`, `score_sd`)): the paper's own failure case, a detector that keeps
+//!   calling the same stool a chair.
+//! * **Burst.** A burst starts at a frame with probability `burst_rate` and lasts
+//!   `burst_frames` (a seeded length in that range); in each of its frames the visible non-goal
+//!   object ranked first by a hash of (seed, burst start) is reported as the goal at a true-like
+//!   score. A burst is a short run of hallucinations that does not come back.
+//!
 //! All draws of a frame come from a ChaCha8 stream seeded by (seed, step) and objects are visited
-//! in id order, so a frame's output depends only on the seed, the step and the frame itself,
-//! never on which frames were detected before; frames can be replayed out of order.
+//! in id order; look-alike and burst draws are hashes of (seed, step, object), and the look-alike
+//! choice a hash of (seed, goal, object). A frame's output therefore depends only on the seed,
+//! the step and the frame itself, never on which frames were detected before; frames can be
+//! replayed out of order.
+//!
+//! Profiles (`--detector-profile`): `clean` has no false positives and no confusions (it bounds
+//! what search alone can do); `default` is the model above with a small rate of persistent
+//! look-alikes; `hard` adds look-alikes in every episode and bursts. `--detector` JSON overrides
+//! single fields of the chosen profile.
 
 use super::render::RenderedView;
 use super::scene::{House, SceneError};
@@ -52,6 +71,103 @@ pub struct DetectorConfig {
     pub false_positive_rate: f64,
     pub sticky_prob: f64,
     pub false_positive_score_range: [f64; 2],
+    /// Goal category -> categories detectors report as that goal (from `lookalikes.json`).
+    pub lookalikes: BTreeMap<String, Vec<String>>,
+    pub lookalike_episode_prob: f64,
+    pub lookalike_instances: u32,
+    pub lookalike_frame_prob: f64,
+    pub burst_rate: f64,
+    /// Inclusive range of a burst's length in frames.
+    pub burst_frames: [u32; 2],
+}
+
+/// One persistent look-alike pair and why it is one.
+#[derive(Debug, Clone, Deserialize)]
+struct LookAlikePair {
+    goal: String,
+    looks_like: String,
+    #[allow(dead_code)]
+    why: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct LookAlikeFile {
+    pairs: Vec<LookAlikePair>,
+}
+
+/// The look-alike pairs shipped in `lookalikes.json`. The file is part of the binary, and a
+/// test parses it, so an empty map only ever means a broken build.
+pub fn builtin_lookalikes() -> BTreeMap<String, Vec<String>> {
+    let mut out: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    if let Ok(file) = serde_json::from_str::<LookAlikeFile>(include_str!("lookalikes.json")) {
+        for p in file.pairs {
+            out.entry(p.goal).or_default().push(p.looks_like);
+        }
+    }
+    out
+}
+
+/// Named detector settings (`--detector-profile`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum DetectorProfile {
+    /// Misses and depth noise only: no false positives, no confusions.
+    Clean,
+    /// Misses, confusions, sticky goal false positives and a small rate of persistent
+    /// look-alikes.
+    Default,
+    /// The default model plus persistent look-alikes in every episode and bursts.
+    Hard,
+}
+
+impl DetectorProfile {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Clean => "clean",
+            Self::Default => "default",
+            Self::Hard => "hard",
+        }
+    }
+
+    pub fn config(self) -> DetectorConfig {
+        let base = DetectorConfig::default();
+        match self {
+            Self::Clean => DetectorConfig {
+                confusion_rate: 0.0,
+                false_positive_rate: 0.0,
+                lookalike_episode_prob: 0.0,
+                burst_rate: 0.0,
+                ..base
+            },
+            Self::Default => base,
+            Self::Hard => DetectorConfig {
+                lookalike_episode_prob: 1.0,
+                lookalike_instances: 2,
+                lookalike_frame_prob: 0.8,
+                burst_rate: 0.01,
+                ..base
+            },
+        }
+    }
+
+    /// The profile with the fields of `overrides` (a JSON object of [`DetectorConfig`]
+    /// fields) replaced.
+    pub fn config_with(self, overrides: Option<&str>) -> anyhow::Result<DetectorConfig> {
+        let mut value = serde_json::to_value(self.config())?;
+        if let Some(text) = overrides {
+            let patch: serde_json::Value = serde_json::from_str(text)?;
+            let (Some(obj), Some(fields)) = (value.as_object_mut(), patch.as_object()) else {
+                anyhow::bail!("--detector must be a JSON object");
+            };
+            for (k, v) in fields {
+                if !obj.contains_key(k) {
+                    anyhow::bail!("--detector: unknown field {k:?}");
+                }
+                obj.insert(k.clone(), v.clone());
+            }
+        }
+        Ok(serde_json::from_value(value)?)
+    }
 }
 
 impl Default for DetectorConfig {
@@ -92,6 +208,12 @@ impl Default for DetectorConfig {
             false_positive_rate: 0.05,
             sticky_prob: 0.7,
             false_positive_score_range: [0.4, 0.8],
+            lookalikes: builtin_lookalikes(),
+            lookalike_episode_prob: 0.25,
+            lookalike_instances: 1,
+            lookalike_frame_prob: 0.5,
+            burst_rate: 0.0,
+            burst_frames: [2, 3],
         }
     }
 }
@@ -105,6 +227,9 @@ impl DetectorConfig {
             ("confusion_rate", self.confusion_rate),
             ("false_positive_rate", self.false_positive_rate),
             ("sticky_prob", self.sticky_prob),
+            ("lookalike_episode_prob", self.lookalike_episode_prob),
+            ("lookalike_frame_prob", self.lookalike_frame_prob),
+            ("burst_rate", self.burst_rate),
         ];
         for (name, p) in probabilities {
             if !(0.0..=1.0).contains(&p) {
@@ -135,6 +260,12 @@ impl DetectorConfig {
         if !(0.0 <= lo && lo <= hi && hi <= 1.0) {
             return bad(format!(
                 "detector false_positive_score_range [{lo}, {hi}] is not within [0, 1]"
+            ));
+        }
+        let [b0, b1] = self.burst_frames;
+        if !(1 <= b0 && b0 <= b1 && b1 <= 100) {
+            return bad(format!(
+                "detector burst_frames [{b0}, {b1}] must satisfy 1 <= min <= max <= 100"
             ));
         }
         Ok(())
@@ -172,6 +303,10 @@ pub enum DetectionKind {
     Correct,
     Confused,
     FalseGoal,
+    /// A persistent look-alike reported as the goal.
+    LookAlike,
+    /// A frame of a burst of hallucinated goals.
+    Burst,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -196,6 +331,8 @@ pub struct DetectorStats {
     pub correct: u64,
     pub confused: u64,
     pub false_goal: u64,
+    pub lookalike: u64,
+    pub burst: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -203,7 +340,18 @@ pub struct NoisyDetector {
     config: DetectorConfig,
     seed: u64,
     stats: DetectorStats,
+    /// The look-alikes chosen for a goal: a pure function of seed, house and goal, kept so
+    /// that it is computed once per episode.
+    lookalike_choice: Option<(String, Vec<u32>)>,
 }
+
+/// Salts that keep the hash-derived draws of different features independent.
+const LOOKALIKE_EPISODE_SALT: u64 = 0x6c6f_6f6b_616c_696b;
+const LOOKALIKE_PICK_SALT: u64 = 0x7069_636b_6c6f_6f6b;
+const LOOKALIKE_FRAME_SALT: u64 = 0x6672_616d_656c_6b61;
+const BURST_SALT: u64 = 0x6275_7273_7473_7461;
+const BURST_PICK_SALT: u64 = 0x6275_7273_7470_6963;
+const SCORE_SALT: u64 = 0x7363_6f72_6573_616c;
 
 /// Pixels of one instance in the frame.
 #[derive(Debug, Clone)]
@@ -221,7 +369,73 @@ impl NoisyDetector {
             config,
             seed,
             stats: DetectorStats::default(),
+            lookalike_choice: None,
         })
+    }
+
+    /// The objects of `house` that this episode's detector reports as `goal` whenever it
+    /// sees them (at its per-frame rate), in id order.
+    pub fn lookalike_objects(&mut self, house: &House, goal: &str) -> Vec<u32> {
+        if let Some((g, ids)) = &self.lookalike_choice
+            && g == goal
+        {
+            return ids.clone();
+        }
+        let cfg = &self.config;
+        let goal_hash = fnv1a(goal);
+        let mut ids: Vec<u32> = Vec::new();
+        if let Some(categories) = cfg.lookalikes.get(goal)
+            && unit(mix(self.seed ^ goal_hash, LOOKALIKE_EPISODE_SALT)) < cfg.lookalike_episode_prob
+        {
+            let mut ranked: Vec<(u64, u32)> = house
+                .objects
+                .iter()
+                .filter(|o| o.category != goal && categories.contains(&o.category))
+                .map(|o| {
+                    (
+                        mix(self.seed ^ goal_hash ^ LOOKALIKE_PICK_SALT, u64::from(o.id)),
+                        o.id,
+                    )
+                })
+                .collect();
+            ranked.sort_unstable_by(|a, b| b.cmp(a));
+            ids = ranked
+                .into_iter()
+                .take(cfg.lookalike_instances as usize)
+                .map(|(_, id)| id)
+                .collect();
+            ids.sort_unstable();
+        }
+        self.lookalike_choice = Some((goal.to_string(), ids.clone()));
+        ids
+    }
+
+    /// The start step of the burst covering `step`, if any.
+    fn burst_at(&self, step: u64) -> Option<u64> {
+        let cfg = &self.config;
+        if cfg.burst_rate <= 0.0 {
+            return None;
+        }
+        let [lo, hi] = cfg.burst_frames;
+        (0..u64::from(hi))
+            .filter_map(|back| step.checked_sub(back))
+            .find(|&start| {
+                let h = mix(self.seed ^ BURST_SALT, start);
+                if unit(h) >= cfg.burst_rate {
+                    return false;
+                }
+                let span = u64::from(hi - lo + 1);
+                let len = u64::from(lo) + (unit(mix(h, 1)) * span as f64) as u64;
+                step - start < len.min(u64::from(hi))
+            })
+    }
+
+    /// A true-like score drawn from a hash, for detections outside the frame's stream.
+    fn true_like_score(&self, step: u64, id: u32) -> f64 {
+        let h = mix(mix(self.seed ^ SCORE_SALT, step), u64::from(id));
+        let (u1, u2) = (1.0 - unit(h), unit(mix(h, 7)));
+        let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        (self.config.score_mean + self.config.score_sd * z).clamp(0.05, 0.99)
     }
 
     pub fn config(&self) -> &DetectorConfig {
@@ -252,6 +466,8 @@ impl NoisyDetector {
             .iter()
             .map(|o| (o.id, o.category.as_str()))
             .collect();
+        let lookalikes = self.lookalike_objects(house, goal_category);
+        let burst = self.burst_at(step);
         let cfg = &self.config;
         let mut rng = ChaCha8Rng::seed_from_u64(mix(self.seed, step));
         let mut out: Vec<SimDetection> = Vec::new();
@@ -279,7 +495,16 @@ impl NoisyDetector {
             }
             let alikes = cfg.look_alikes(category);
             let confused = !alikes.is_empty() && u_conf < cfg.confusion_rate;
-            let (label, kind, score) = if confused {
+            let posing = lookalikes.contains(&id)
+                && unit(mix(
+                    mix(self.seed ^ LOOKALIKE_FRAME_SALT, step),
+                    u64::from(id),
+                )) < cfg.lookalike_frame_prob;
+            let (label, kind, score) = if posing {
+                self.stats.lookalike += 1;
+                let s = cfg.score_mean + cfg.score_sd * z;
+                (goal_category.to_string(), DetectionKind::LookAlike, s)
+            } else if confused {
                 let k = ((u_pick * alikes.len() as f64) as usize).min(alikes.len() - 1);
                 self.stats.confused += 1;
                 let s = cfg.confused_score_mean + cfg.confused_score_sd * z;
@@ -328,6 +553,30 @@ impl NoisyDetector {
                     goal_category.to_string(),
                     score,
                     DetectionKind::FalseGoal,
+                );
+                match out.iter_mut().find(|d| d.object_id == id) {
+                    Some(existing) => *existing = fake,
+                    None => out.push(fake),
+                }
+            }
+        }
+        if let Some(start) = burst {
+            let pick = mix(self.seed ^ BURST_PICK_SALT, start);
+            let chosen = lure_candidates
+                .iter()
+                .copied()
+                .max_by_key(|&id| (mix(pick, u64::from(id)), std::cmp::Reverse(id)));
+            if let Some(id) = chosen
+                && let Some(blob) = blobs.get(&id)
+            {
+                self.stats.burst += 1;
+                let fake = detection(
+                    view,
+                    id,
+                    blob,
+                    goal_category.to_string(),
+                    self.true_like_score(step, id),
+                    DetectionKind::Burst,
                 );
                 match out.iter_mut().find(|d| d.object_id == id) {
                     Some(existing) => *existing = fake,
@@ -417,6 +666,11 @@ fn mix(a: u64, b: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// A uniform draw in [0, 1) from a hash.
+fn unit(h: u64) -> f64 {
+    (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// Stable across platforms and Rust versions, unlike `DefaultHasher`.
@@ -652,5 +906,133 @@ mod tests {
             (mean - 2.0).abs() < 1e-3 && (sd - 0.02).abs() < 1e-3,
             "mean {mean} sd {sd}"
         );
+    }
+
+    #[test]
+    fn builtin_lookalikes_are_data_with_reasons() {
+        let pairs = builtin_lookalikes();
+        assert!(pairs["chair"].contains(&"stool".to_string()));
+        assert!(pairs["toilet"].contains(&"sink".to_string()));
+        assert_eq!(pairs.len(), 6, "one entry per HM3D goal: {pairs:?}");
+        let file: LookAlikeFile = serde_json::from_str(include_str!("lookalikes.json")).unwrap();
+        assert!(
+            file.pairs
+                .iter()
+                .all(|p| p.why.len() > 10 && p.goal != p.looks_like)
+        );
+    }
+
+    #[test]
+    fn persistent_lookalikes_pose_as_the_goal_at_true_like_scores() {
+        let h = house(&[(1, "stool"), (2, "bed"), (3, "chair")]);
+        let v = view(&[(1, 0, 0, 60, 60, 1.5), (2, 70, 0, 150, 60, 2.0)]);
+        let cfg = DetectorConfig {
+            confusion_rate: 0.0,
+            false_positive_rate: 0.0,
+            burst_rate: 0.0,
+            ..DetectorProfile::Hard.config()
+        };
+        let mut det = NoisyDetector::new(cfg.clone(), 4).unwrap();
+        assert_eq!(det.lookalike_objects(&h, "chair"), vec![1]);
+        assert!(
+            det.lookalike_objects(&h, "tv").is_empty(),
+            "no tv look-alike here"
+        );
+        let frames = 2000;
+        let (mut posing, mut own, mut scores) = (0, 0, 0.0);
+        for s in 0..frames {
+            for d in det.detect(&v, &h, "chair", s) {
+                match (d.object_id, d.kind) {
+                    (1, DetectionKind::LookAlike) => {
+                        assert_eq!(d.label, "chair");
+                        posing += 1;
+                        scores += d.score;
+                    }
+                    (1, DetectionKind::Correct) => own += 1,
+                    (2, kind) => assert_eq!(kind, DetectionKind::Correct),
+                    other => panic!("unexpected {other:?}"),
+                }
+            }
+        }
+        let seen = 1.0 - cfg.miss_probability(1.5, 3600.0 / 19200.0);
+        let rate = posing as f64 / frames as f64;
+        assert!((rate - 0.8 * seen).abs() < 0.04, "posing rate {rate}");
+        assert!(own > 0, "it is still seen as itself in the other frames");
+        assert!((scores / posing as f64 - cfg.score_mean).abs() < 0.02);
+        // Without the episode draw nothing poses.
+        let none = DetectorConfig {
+            lookalike_episode_prob: 0.0,
+            ..cfg
+        };
+        let mut det = NoisyDetector::new(none, 4).unwrap();
+        assert!(det.lookalike_objects(&h, "chair").is_empty());
+    }
+
+    #[test]
+    fn bursts_are_short_runs_on_one_object() {
+        let objects: Vec<(u32, &str)> = (1..=5).map(|i| (i, "box")).collect();
+        let h = house(&objects);
+        let rects: Vec<_> = (1..=5)
+            .map(|i| (i, (i - 1) * 30, 10, (i - 1) * 30 + 25, 60, 2.0))
+            .collect();
+        let v = view(&rects);
+        let cfg = DetectorConfig {
+            burst_rate: 0.03,
+            ..DetectorProfile::Clean.config()
+        };
+        let mut det = NoisyDetector::new(cfg, 21).unwrap();
+        let frames = 3000u64;
+        let burst: Vec<Option<u32>> = (0..frames)
+            .map(|s| {
+                let hits: Vec<u32> = det
+                    .detect(&v, &h, "bed", s)
+                    .into_iter()
+                    .filter(|d| d.label == "bed")
+                    .inspect(|d| assert_eq!(d.kind, DetectionKind::Burst))
+                    .map(|d| d.object_id)
+                    .collect();
+                assert!(hits.len() <= 1);
+                hits.first().copied()
+            })
+            .collect();
+        let mut runs = Vec::new();
+        let mut i = 0;
+        while i < burst.len() {
+            if let Some(id) = burst[i] {
+                let mut j = i;
+                while j < burst.len() && burst[j] == Some(id) {
+                    j += 1;
+                }
+                runs.push(j - i);
+                i = j;
+            } else {
+                i += 1;
+            }
+        }
+        assert!(runs.len() > 40, "{} bursts", runs.len());
+        // Alone each burst lasts 2 or 3 frames; the rare overlapping ones cut or chain.
+        let short = runs.iter().filter(|&&r| (2..=3).contains(&r)).count();
+        assert!(short * 10 >= runs.len() * 8, "runs {runs:?}");
+    }
+
+    #[test]
+    fn profiles_and_overrides() {
+        let clean = DetectorProfile::Clean.config();
+        assert_eq!(clean.false_positive_rate, 0.0);
+        assert_eq!(clean.confusion_rate, 0.0);
+        assert_eq!(clean.lookalike_episode_prob, 0.0);
+        assert_eq!(clean.burst_rate, 0.0);
+        let hard = DetectorProfile::Hard.config();
+        assert!(hard.burst_rate > 0.0 && hard.lookalike_episode_prob == 1.0);
+        let c = DetectorProfile::Hard
+            .config_with(Some(r#"{"false_positive_rate": 0.1}"#))
+            .unwrap();
+        assert_eq!(c.false_positive_rate, 0.1);
+        assert_eq!(c.burst_rate, hard.burst_rate);
+        let e = DetectorProfile::Default
+            .config_with(Some(r#"{"fp_rate": 0.1}"#))
+            .unwrap_err();
+        assert!(e.to_string().contains("fp_rate"), "{e}");
+        assert!(DetectorProfile::Default.config_with(Some("[1]")).is_err());
     }
 }

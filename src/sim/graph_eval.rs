@@ -10,7 +10,7 @@
 
 use super::client::NavClient;
 use super::episode::{Episode, HouseEnv};
-use super::runner::{EpisodeSettings, run_episode_with};
+use super::play::{EpisodeSettings, run_episode_with};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::sync::Arc;

@@ -14,7 +14,8 @@
 //! wall is lengthened by half its thickness at both ends to close the corners. Each attached room
 //! gets one door (0.9 m) in the segment it shares with the hub, at least 0.3 m from the segment's
 //! ends, at a seeded position among those where the agent can walk straight through it without
-//! touching furniture for [`ComposeConfig::door_clearance_m`] on both sides. Finally the house is
+//! touching furniture for [`ComposeConfig::door_clearance_m`] on both sides, with furniture at least
+//! [`ComposeConfig::door_side_margin_m`] farther than the agent radius from that path. Finally the house is
 //! accepted only if, on the free-space grid, most of every room's free cells lie in the single
 //! largest connected component, i.e. every room is reachable from every other.
 
@@ -40,6 +41,9 @@ pub struct ComposeConfig {
     pub door_end_margin_m: f64,
     /// How far into each room the straight path through a door must be free of furniture.
     pub door_clearance_m: f64,
+    /// Furniture keeps this much more than the agent radius from that path, so the free
+    /// corridor through a door is wide enough for a robot that turns in 30° steps.
+    pub door_side_margin_m: f64,
     /// Agent radius and cell size of the reachability check; use the navigator's values.
     pub agent_radius_m: f64,
     pub check_cell_m: f64,
@@ -56,6 +60,7 @@ impl Default for ComposeConfig {
             door_width_m: 0.9,
             door_end_margin_m: 0.3,
             door_clearance_m: 0.5,
+            door_side_margin_m: 0.12,
             agent_radius_m: 0.18,
             check_cell_m: 0.05,
             min_reachable_share: 0.5,
@@ -65,16 +70,16 @@ impl Default for ComposeConfig {
 }
 
 /// Step between candidate door positions along a shared segment.
-const DOOR_STEP_M: f64 = 0.05;
+pub(super) const DOOR_STEP_M: f64 = 0.05;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Rect {
-    lo: [f64; 2],
-    hi: [f64; 2],
+pub(super) struct Rect {
+    pub(super) lo: [f64; 2],
+    pub(super) hi: [f64; 2],
 }
 
 impl Rect {
-    fn overlaps(&self, o: &Rect) -> bool {
+    pub(super) fn overlaps(&self, o: &Rect) -> bool {
         let eps = 1e-6;
         (0..2).all(|k| self.lo[k] < o.hi[k] - eps && o.lo[k] < self.hi[k] - eps)
     }
@@ -90,19 +95,19 @@ enum Side {
 
 /// A wall line: axis 0 = horizontal (y constant), 1 = vertical (x constant), and the constant
 /// coordinate in 0.1 mm, so that edges computed by different sums still meet.
-type LineKey = (u8, i64);
+pub(super) type LineKey = (u8, i64);
 
-fn line_key(axis: u8, coord_m: f64) -> LineKey {
+pub(super) fn line_key(axis: u8, coord_m: f64) -> LineKey {
     (axis, (coord_m * 1e4).round() as i64)
 }
 
 /// Where a satellite room touches the hub: the line and the shared interval along it.
 #[derive(Debug, Clone, Copy)]
-struct Contact {
-    key: LineKey,
-    coord_m: f64,
-    from_m: f64,
-    to_m: f64,
+pub(super) struct Contact {
+    pub(super) key: LineKey,
+    pub(super) coord_m: f64,
+    pub(super) from_m: f64,
+    pub(super) to_m: f64,
 }
 
 pub fn compose_house(rooms: &[RoomLayout], seed: u64, id: &str) -> Result<House, SceneError> {
@@ -227,12 +232,19 @@ fn try_layout(
             .ok_or_else(|| "every door position opens onto furniture".to_string())?;
         add_door(&mut walls, contact, start, cfg)?;
     }
-    let house = House {
-        id: id.to_string(),
-        rooms,
-        walls,
-        objects,
-    };
+    accept_house(
+        House {
+            id: id.to_string(),
+            rooms,
+            walls,
+            objects,
+        },
+        cfg,
+    )
+}
+
+/// The house if it is valid and every room is reachable from the main free area.
+pub(super) fn accept_house(house: House, cfg: &ComposeConfig) -> Result<House, String> {
     house.validate().map_err(|e| e.to_string())?;
     let grid = house
         .free_space_grid(cfg.check_cell_m, cfg.agent_radius_m)
@@ -292,7 +304,10 @@ fn attach(hub: &Rect, size: [f64; 2], side: Side, align: u8) -> (Rect, Contact) 
     (rect, contact)
 }
 
-fn place_rooms(layouts: &[&RoomLayout], rects: &[Rect]) -> (Vec<Room>, Vec<SceneObject>) {
+pub(super) fn place_rooms(
+    layouts: &[&RoomLayout],
+    rects: &[Rect],
+) -> (Vec<Room>, Vec<SceneObject>) {
     let mut rooms = Vec::new();
     let mut objects = Vec::new();
     let mut per_type: BTreeMap<&str, usize> = BTreeMap::new();
@@ -327,7 +342,7 @@ fn place_rooms(layouts: &[&RoomLayout], rects: &[Rect]) -> (Vec<Room>, Vec<Scene
 }
 
 /// Room edges grouped by line, overlapping or touching intervals merged into one wall each.
-fn build_walls(rects: &[Rect], cfg: &ComposeConfig) -> Vec<Wall> {
+pub(super) fn build_walls(rects: &[Rect], cfg: &ComposeConfig) -> Vec<Wall> {
     let mut lines: BTreeMap<LineKey, (f64, Vec<(f64, f64)>)> = BTreeMap::new();
     for r in rects {
         for y in [r.lo[1], r.hi[1]] {
@@ -375,7 +390,7 @@ fn build_walls(rects: &[Rect], cfg: &ComposeConfig) -> Vec<Wall> {
 }
 
 /// A seeded door start among the positions whose centre line is clear of furniture.
-fn choose_door(
+pub(super) fn choose_door(
     contact: &Contact,
     blockers: &[OrientedBox],
     cfg: &ComposeConfig,
@@ -399,9 +414,9 @@ fn choose_door(
                 } else {
                     [contact.coord_m + off, mid]
                 };
-                blockers
-                    .iter()
-                    .all(|b| b.footprint_distance_m(p) > cfg.agent_radius_m)
+                blockers.iter().all(|b| {
+                    b.footprint_distance_m(p) > cfg.agent_radius_m + cfg.door_side_margin_m
+                })
             })
         })
         .collect();
@@ -411,7 +426,7 @@ fn choose_door(
     Some(clear[rng.gen_range(0..clear.len())])
 }
 
-fn add_door(
+pub(super) fn add_door(
     walls: &mut [Wall],
     contact: &Contact,
     start: f64,

@@ -2,9 +2,12 @@
 //! times, so the same seed reproduces it byte for byte), `summary.md`, `timing.json`, and
 //! SVG plots (per-category SR bars, top-down maps of a few episodes).
 
-use super::episode::{Episode, HouseEnv};
-use super::metrics::{Aggregate, EpisodeResult, aggregate};
-use super::runner::RunConfig;
+use super::detector::DetectorConfig;
+use super::episode::{Episode, HouseEnv, SUCCESS_RULE};
+use super::metrics::{
+    Aggregate, EpisodeResult, RejectionRecord, SEED_METRICS, aggregate, summarise_seeds,
+};
+use super::runner::{RunConfig, SimArgs};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -16,6 +19,7 @@ struct EpisodeRow<'a> {
     episode: &'a Episode,
     policy: &'a str,
     success: bool,
+    success_straight_line: bool,
     spl: f64,
     soft_spl: f64,
     steps: u32,
@@ -24,6 +28,10 @@ struct EpisodeRow<'a> {
     final_geodesic_m: f64,
     stop_called: bool,
     false_positive_stop: bool,
+    unreached_goal_stop: bool,
+    goal_seen_step: Option<u32>,
+    true_goal_rejected: bool,
+    rejections: &'a [RejectionRecord],
     collisions: u32,
     collided_with: &'a [String],
     service_errors: u32,
@@ -67,25 +75,47 @@ pub fn markdown(config: &RunConfig, aggs: &[Aggregate], wall_s: f64) -> String {
     );
     let _ = writeln!(
         s,
-        "| policy | episodes | SR | SPL | SoftSPL | final dist (m) | steps | FP stops | collisions | errors |"
+        "| policy | episodes | SR | SPL | SoftSPL | SR (straight line) | FP stops | true goals rejected | steps to goal seen | SR given seen | steps | final dist (m) | collisions | errors |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for a in aggs {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.0} | {} | {} | {} |",
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {:.0} | {:.2} | {} | {} |",
             a.policy,
             a.episodes,
             a.sr,
             a.spl,
             a.soft_spl,
-            a.mean_final_distance_m,
-            a.mean_steps,
+            a.sr_straight_line,
             a.false_positive_stops,
+            a.true_goals_rejected,
+            if a.goal_seen_episodes == 0 {
+                "-".to_string()
+            } else {
+                format!(
+                    "{:.0} ({} seen)",
+                    a.mean_steps_to_goal_seen, a.goal_seen_episodes
+                )
+            },
+            if a.goal_seen_episodes == 0 {
+                "-".to_string()
+            } else {
+                format!("{:.3}", a.sr_given_seen)
+            },
+            a.mean_steps,
+            a.mean_final_distance_m,
             a.collisions,
             a.service_errors
         );
     }
+    let _ = writeln!(
+        s,
+        "\nSuccess: {SUCCESS_RULE}. SR (straight line) applies the old rule (top-down distance to the footprint, walls ignored) to the same stops."
+    );
     let mut cats: Vec<&String> = aggs.iter().flat_map(|a| a.per_category.keys()).collect();
     cats.sort();
     cats.dedup();
@@ -109,22 +139,155 @@ pub fn markdown(config: &RunConfig, aggs: &[Aggregate], wall_s: f64) -> String {
             .collect();
         let _ = writeln!(s, "| {} | {} |", a.policy, cells.join(" | "));
     }
-    let d = &config.detector;
     let _ = writeln!(
         s,
-        "\nDetector: miss = clamp({} + {}·d + {}·a_ref/(a + a_ref), 0, {}), a_ref = {}; confusion rate {}; goal false positives {} per frame (sticky {}); depth noise σ = {} per m. Wall time {:.0} s.",
+        "\n{} Depth noise σ = {} per m. Wall time {:.0} s.",
+        detector_md(config.detector_profile.as_str(), &config.detector),
+        config.depth_noise_sigma_m_per_m,
+        wall_s
+    );
+    s
+}
+
+/// Every detector parameter, in one paragraph.
+pub fn detector_md(profile: &str, d: &DetectorConfig) -> String {
+    let pairs: Vec<String> = d
+        .lookalikes
+        .iter()
+        .map(|(goal, alikes)| format!("{goal} ← {}", alikes.join(", ")))
+        .collect();
+    format!(
+        "Detector profile `{profile}`: miss = clamp({} + {}·d + {}·a_ref/(a + a_ref), 0, {}), a_ref = {}, objects under {} px unseen; confusion rate {} (scores N({}, {})) within {:?}; true scores N({}, {}); goal false positives {} per frame (sticky {}, scores {:?}); persistent look-alikes in {} of episodes, up to {} per episode, reported as the goal in {} of the frames that see them at true scores ({}); bursts of {:?} hallucinated goal frames starting at {} per frame.",
         d.miss_base,
         d.miss_per_m,
         d.miss_small,
         d.miss_max,
         d.area_ref_frac,
+        d.min_pixels,
         d.confusion_rate,
+        d.confused_score_mean,
+        d.confused_score_sd,
+        d.confusion_groups,
+        d.score_mean,
+        d.score_sd,
         d.false_positive_rate,
         d.sticky_prob,
-        config.depth_noise_sigma_m_per_m,
+        d.false_positive_score_range,
+        d.lookalike_episode_prob,
+        d.lookalike_instances,
+        d.lookalike_frame_prob,
+        pairs.join("; "),
+        d.burst_frames,
+        d.burst_rate,
+    )
+}
+
+#[derive(Serialize)]
+struct SeedResults<'a> {
+    suite: super::runner::Suite,
+    seeds: Vec<u64>,
+    policies: &'a [String],
+    success_rule: &'a str,
+    detector_profile: &'a str,
+    detector: &'a DetectorConfig,
+    spread: &'static str,
+    summary: Vec<super::metrics::SeedSummary>,
+    per_seed: Vec<SeedAggregates<'a>>,
+}
+
+#[derive(Serialize)]
+struct SeedAggregates<'a> {
+    seed: u64,
+    aggregates: &'a [Aggregate],
+}
+
+/// `results.json` and `summary.md` over all seeds of a multi-seed run (each seed's own
+/// outputs are in `seed_N/`); returns the Markdown.
+pub fn write_seed_summary(
+    dir: &Path,
+    args: &SimArgs,
+    detector: &DetectorConfig,
+    per_seed: &[(u64, Vec<Aggregate>)],
+    wall_s: f64,
+) -> anyhow::Result<String> {
+    std::fs::create_dir_all(dir)?;
+    let summary = summarise_seeds(&args.policies, per_seed);
+    let seeds: Vec<u64> = per_seed.iter().map(|(s, _)| *s).collect();
+    let results = SeedResults {
+        suite: args.suite,
+        seeds: seeds.clone(),
+        policies: &args.policies,
+        success_rule: SUCCESS_RULE,
+        detector_profile: args.detector_profile.as_str(),
+        detector,
+        spread: "sd: sample standard deviation over seeds; min and max over seeds",
+        summary: summary.clone(),
+        per_seed: per_seed
+            .iter()
+            .map(|(seed, aggregates)| SeedAggregates {
+                seed: *seed,
+                aggregates,
+            })
+            .collect(),
+    };
+    std::fs::write(
+        dir.join("results.json"),
+        serde_json::to_string_pretty(&results)?,
+    )?;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "## sgnav sim: {:?} suite, seeds {:?}, detector profile `{}`, {}x{} camera\n",
+        args.suite,
+        seeds,
+        args.detector_profile.as_str(),
+        args.width,
+        args.height
+    );
+    let _ = writeln!(
+        s,
+        "Mean ± sample standard deviation over {} seeds ({} episodes per policy per seed).\n",
+        seeds.len(),
+        summary
+            .first()
+            .and_then(|p| p.episodes_per_seed.first())
+            .copied()
+            .unwrap_or(0)
+    );
+    let names = [
+        "SR",
+        "SPL",
+        "SoftSPL",
+        "SR (straight line)",
+        "FP stops",
+        "true goals rejected",
+        "true-goal rejection rate",
+        "steps to goal seen",
+        "SR given seen",
+        "steps",
+        "collisions",
+    ];
+    let _ = writeln!(s, "| policy | {} |", names.join(" | "));
+    let _ = writeln!(s, "|---|{}", "---|".repeat(names.len()));
+    for p in &summary {
+        let cells: Vec<String> = SEED_METRICS
+            .iter()
+            .map(|m| match p.metrics.get(*m) {
+                Some(v) if v.mean.abs() >= 10.0 => format!("{:.1} ± {:.1}", v.mean, v.sd),
+                Some(v) => format!("{:.3} ± {:.3}", v.mean, v.sd),
+                None => "-".to_string(),
+            })
+            .collect();
+        let _ = writeln!(s, "| {} | {} |", p.policy, cells.join(" | "));
+    }
+    let _ = writeln!(
+        s,
+        "\nSuccess: {SUCCESS_RULE}.\n\n{}\n\nWall time {:.0} s.",
+        detector_md(args.detector_profile.as_str(), detector),
         wall_s
     );
-    s
+    std::fs::write(dir.join("summary.md"), &s)?;
+    Ok(s)
 }
 
 pub fn results_json(config: &RunConfig, results: &[EpisodeResult]) -> anyhow::Result<String> {
@@ -135,6 +298,7 @@ pub fn results_json(config: &RunConfig, results: &[EpisodeResult]) -> anyhow::Re
             episode: &r.episode,
             policy: &r.policy,
             success: r.success,
+            success_straight_line: r.success_straight_line,
             spl: round4(r.spl),
             soft_spl: round4(r.soft_spl),
             steps: r.steps,
@@ -143,6 +307,10 @@ pub fn results_json(config: &RunConfig, results: &[EpisodeResult]) -> anyhow::Re
             final_geodesic_m: round4(r.final_geodesic_m),
             stop_called: r.stop_called,
             false_positive_stop: r.false_positive_stop,
+            unreached_goal_stop: r.unreached_goal_stop,
+            goal_seen_step: r.goal_seen_step,
+            true_goal_rejected: r.true_goal_rejected,
+            rejections: &r.rejections,
             collisions: r.collisions,
             collided_with: &r.collided_with,
             service_errors: r.service_errors,
@@ -329,8 +497,8 @@ fn box_corners(b: &super::scene::OrientedBox) -> [[f64; 2]; 4] {
 }
 
 /// LLM traffic per policy (runs with `--reasoner llm`): questions dispatched to the
-/// endpoint for the sessions versus the requests the paper's per-step uncached protocol
-/// would have sent. Empty when no episode reported traffic.
+/// endpoint for the sessions versus the requests the paper's protocol would have sent
+/// without a cache (`uncached_protocol_requests`). Empty when no episode reported traffic.
 pub fn traffic_md(results: &[EpisodeResult]) -> String {
     let mut per: std::collections::BTreeMap<&str, (u64, u64, u64, u64, u64)> = Default::default();
     for r in results {
@@ -348,9 +516,9 @@ pub fn traffic_md(results: &[EpisodeResult]) -> String {
     }
     let mut s = String::from(
         "
-LLM traffic per episode (mean): questions dispatched to the endpoint, distinct questions asked of the pool, questions the embedded reasoner answered because the LLM failed, and the paper's per-step uncached protocol.
+LLM traffic per episode (mean): questions dispatched to the endpoint, distinct questions asked of the pool, questions the embedded reasoner answered because the LLM failed, and the paper's protocol without a cache (one batched edge prompt per frame with new objects, four chain-of-thought prompts per subgraph per frame that used subgraph scores).
 
-| policy | episodes | dispatched | asked | fallbacks | uncached protocol | reduction |
+| policy | episodes | dispatched | asked | fallbacks | paper protocol, uncached | reduction |
 |---|---|---|---|---|---|---|
 ",
     );
@@ -369,13 +537,16 @@ LLM traffic per episode (mean): questions dispatched to the endpoint, distinct q
     s
 }
 
-/// Writes every output under `dir` and returns the Markdown summary.
+/// Writes every output under `dir` and returns the Markdown summary. Top-down maps are
+/// drawn for each policy's first three episodes and for every episode whose id starts with
+/// `save_maps`.
 pub fn write_all(
     dir: &Path,
     config: &RunConfig,
     results: &[EpisodeResult],
     envs: &[(Arc<HouseEnv>, Vec<Episode>)],
     wall_s: f64,
+    save_maps: Option<&str>,
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(dir.join("maps"))?;
     let aggs = aggregates(config, results);
@@ -410,7 +581,13 @@ pub fn write_all(
     )?;
     std::fs::write(dir.join("sr_by_category.svg"), sr_svg(&aggs))?;
     for policy in &config.policies {
-        for r in results.iter().filter(|r| &r.policy == policy).take(3) {
+        let mine = || results.iter().filter(|r| &r.policy == policy);
+        let picked = mine().take(3).chain(
+            mine()
+                .skip(3)
+                .filter(|r| save_maps.is_some_and(|prefix| r.episode.id.starts_with(prefix))),
+        );
+        for r in picked {
             if let Some((env, _)) = envs.iter().find(|(e, _)| e.house.id == r.episode.house_id) {
                 let name = format!("{}_{}.svg", policy, r.episode.id);
                 std::fs::write(dir.join("maps").join(name), episode_svg(env, r))?;

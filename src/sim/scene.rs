@@ -144,6 +144,50 @@ impl OrientedBox {
         lx.max(0.0).hypot(ly.max(0.0))
     }
 
+    /// The point of the footprint rectangle nearest to `p` (`p` itself when inside).
+    pub fn footprint_nearest_m(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let dx = p[0] - self.center_m[0];
+        let dy = p[1] - self.center_m[1];
+        let lx = (c * dx + s * dy).clamp(-self.half_extents_m[0], self.half_extents_m[0]);
+        let ly = (-s * dx + c * dy).clamp(-self.half_extents_m[1], self.half_extents_m[1]);
+        [
+            self.center_m[0] + c * lx - s * ly,
+            self.center_m[1] + s * lx + c * ly,
+        ]
+    }
+
+    /// Whether the planar segment `a`–`b` passes through the footprint's interior
+    /// (Liang–Barsky clipping in the box frame; touching an edge does not count).
+    pub fn footprint_crossed_by(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let local = |p: [f64; 2]| {
+            let (dx, dy) = (p[0] - self.center_m[0], p[1] - self.center_m[1]);
+            [c * dx + s * dy, -s * dx + c * dy]
+        };
+        let (p0, p1) = (local(a), local(b));
+        let d = [p1[0] - p0[0], p1[1] - p0[1]];
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for k in 0..2 {
+            let h = self.half_extents_m[k] - 1e-9;
+            for (p, q) in [(-d[k], p0[k] + h), (d[k], h - p0[k])] {
+                if p.abs() < 1e-15 {
+                    if q <= 0.0 {
+                        return false;
+                    }
+                } else {
+                    let r = q / p;
+                    if p < 0.0 {
+                        t0 = t0.max(r);
+                    } else {
+                        t1 = t1.min(r);
+                    }
+                }
+            }
+        }
+        t0 < t1
+    }
+
     /// Axis-aligned bounds of the footprint, `(min, max)`.
     pub fn footprint_bounds_m(&self) -> ([f64; 2], [f64; 2]) {
         let (s, c) = self.yaw_rad.sin_cos();
@@ -510,5 +554,35 @@ mod tests {
         };
         assert!(b.footprint_distance_m([0.0, 0.9]) == 0.0);
         assert!((b.footprint_distance_m([0.5, 0.0]) - 0.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn nearest_point_and_segment_crossing_respect_yaw() {
+        // 2 m long along y (yawed 90°), 0.2 m thick along x.
+        let b = OrientedBox {
+            center_m: [0.0, 0.0, 0.5],
+            half_extents_m: [1.0, 0.1, 0.5],
+            yaw_rad: std::f64::consts::FRAC_PI_2,
+        };
+        let n = b.footprint_nearest_m([0.5, 0.3]);
+        assert!(
+            (n[0] - 0.1).abs() < 1e-12 && (n[1] - 0.3).abs() < 1e-12,
+            "{n:?}"
+        );
+        assert_eq!(b.footprint_nearest_m([0.05, 0.5]), [0.05, 0.5]);
+        assert!(b.footprint_crossed_by([-1.0, 0.0], [1.0, 0.0]));
+        assert!(b.footprint_crossed_by([-1.0, 0.9], [0.0, 0.9]));
+        assert!(
+            !b.footprint_crossed_by([-1.0, 1.2], [1.0, 1.2]),
+            "passes beyond its end"
+        );
+        assert!(
+            !b.footprint_crossed_by([0.5, -2.0], [0.5, 2.0]),
+            "parallel, outside"
+        );
+        assert!(
+            !b.footprint_crossed_by([-1.0, 0.0], [-0.1, 0.0]),
+            "ends on its edge"
+        );
     }
 }
