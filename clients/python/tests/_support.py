@@ -138,8 +138,8 @@ class TcpProxy:
         self.port = int(self._listener.getsockname()[1])
         self._lock = threading.Lock()
         self._live: list[socket.socket] = []
-        self._closed = False
         self.accepted = 0
+        self.upstream_bytes = 0  # bytes forwarded from clients to the server
         threading.Thread(target=self._accept, daemon=True).start()
 
     @property
@@ -160,14 +160,16 @@ class TcpProxy:
             with self._lock:
                 self.accepted += 1
                 self._live += [client, upstream]
-            for a, b in ((client, upstream), (upstream, client)):
-                threading.Thread(target=self._pump, args=(a, b), daemon=True).start()
+            for a, b, up in ((client, upstream, True), (upstream, client, False)):
+                threading.Thread(target=self._pump, args=(a, b, up), daemon=True).start()
 
-    @staticmethod
-    def _pump(src: socket.socket, dst: socket.socket) -> None:
+    def _pump(self, src: socket.socket, dst: socket.socket, upstream: bool) -> None:
         try:
             while data := src.recv(65536):
                 dst.sendall(data)
+                if upstream:
+                    with self._lock:
+                        self.upstream_bytes += len(data)
         except OSError:
             pass
         for s in (src, dst):
@@ -175,6 +177,16 @@ class TcpProxy:
                 s.shutdown(socket.SHUT_RDWR)
             except OSError:
                 pass
+
+    def wait_upstream_bytes(self, at_least: int, timeout_s: float = 10.0) -> None:
+        """Waits (bounded) until ``at_least`` bytes have been forwarded to the server."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                if self.upstream_bytes >= at_least:
+                    return
+            time.sleep(0.001)
+        pytest.fail(f"fewer than {at_least} bytes went upstream within {timeout_s} s")
 
     def cut(self) -> None:
         with self._lock:
@@ -201,3 +213,63 @@ LOOK_X = Pose(position=(0.0, 0.0, 0.88), orientation=(-0.5, 0.5, -0.5, 0.5))  # 
 
 def det(label: str = "bed") -> dict[str, object]:
     return {"label": label, "score": 0.9, "bbox": [60, 40, 100, 80]}
+
+
+class HeldRequest:
+    """An HTTP/1.1 request whose headers are sent with ``Expect: 100-continue`` and
+    whose body is held back. The constructor returns once the server has answered
+    ``100 Continue``, which hyper does when the handler starts reading the body: for
+    ``POST .../frames`` the frame has then been admitted (it holds one of the
+    session's mailbox places). :meth:`release` sends the body and returns the answer."""
+
+    def __init__(self, url: str, method: str, path: str, body: bytes, headers: dict[str, str] | None = None) -> None:
+        from urllib.parse import urlsplit
+
+        parts = urlsplit(url)
+        self._body = body
+        self._sock = socket.create_connection((parts.hostname, parts.port), timeout=30)
+        fields = "".join(
+            f"{k}: {v}\r\n"
+            for k, v in (headers or {"Content-Type": "application/json"}).items()
+            if k.lower() not in ("content-length", "connection", "host")
+        )
+        head = (
+            f"{method} {path} HTTP/1.1\r\nHost: {parts.netloc}\r\n{fields}"
+            f"Content-Length: {len(body)}\r\nExpect: 100-continue\r\nConnection: close\r\n\r\n"
+        )
+        self._sock.sendall(head.encode("ascii"))
+        interim = b""
+        while not interim.endswith(b"\r\n\r\n"):
+            chunk = self._sock.recv(1)
+            if not chunk:
+                raise AssertionError(f"connection closed before 100 Continue: {interim!r}")
+            interim += chunk
+        if not interim.startswith(b"HTTP/1.1 100"):
+            raise AssertionError(f"expected 100 Continue, got {interim!r}")
+
+    def release(self) -> tuple[int, str, dict[str, str], bytes]:
+        """Sends the body; returns status, reason, headers (lower-case names) and body."""
+        self._sock.sendall(self._body)
+        raw = b""
+        while chunk := self._sock.recv(65536):
+            raw += chunk
+        self._sock.close()
+        head, _, content = raw.partition(b"\r\n\r\n")
+        status_line, *lines = head.decode("latin-1").split("\r\n")
+        _version, status, reason = (status_line.split(" ", 2) + [""])[:3]
+        headers = {k.lower(): v for k, v in (line.split(": ", 1) for line in lines)}
+        return int(status), reason, headers, content
+
+
+def hold_frame(url: str, session_id: str, seq: int, label: str = "bed") -> HeldRequest:
+    """Admits frame ``seq`` of ``session_id`` and holds its body (see HeldRequest)."""
+    from sgnav_client import Camera
+    from sgnav_client._encoding import build_frame
+    from sgnav_client._http import frame_body
+
+    camera = Camera(**CAMERA)  # type: ignore[arg-type]
+    frame = build_frame(
+        seq=seq, timestamp_s=0.0, pose=LOOK_X, depth=flat_depth(), detections=[det(label)], rgb=None,
+        width=camera.width, height=camera.height, depth_encoding="png16_mm",
+    )  # fmt: skip
+    return HeldRequest(url, "POST", f"/v1/sessions/{session_id}/frames", frame_body(frame))
