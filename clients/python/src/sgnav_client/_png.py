@@ -80,15 +80,15 @@ def decode(data: bytes) -> npt.NDArray[np.generic]:
     idat = bytearray()
     while pos + 8 <= len(data):
         (length,) = struct.unpack(">I", data[pos : pos + 4])
-        kind = data[pos + 4 : pos + 8]
+        tag = data[pos + 4 : pos + 8]
         payload = data[pos + 8 : pos + 8 + length]
         if len(payload) != length:
             raise PngError("truncated chunk")
-        if kind == b"IHDR":
+        if tag == b"IHDR":
             header = struct.unpack(">IIBBBBB", payload)
-        elif kind == b"IDAT":
+        elif tag == b"IDAT":
             idat += payload
-        elif kind == b"IEND":
+        elif tag == b"IEND":
             break
         pos += 12 + length
     if header is None:

@@ -12,7 +12,7 @@ The conversions are those of the README's "Coordinate conventions" section.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,8 +61,8 @@ def _depth_2d(depth: npt.ArrayLike) -> npt.NDArray[np.float32]:
     return arr.astype(np.float32)
 
 
-def _pose(rotation: npt.NDArray[np.float64], position: Sequence[float]) -> Pose:
-    x, y, z = (float(v) for v in position)
+def _pose(rotation: npt.NDArray[np.float64], position: npt.ArrayLike) -> Pose:
+    x, y, z = (float(v) for v in np.asarray(position, dtype=np.float64).reshape(3))
     return Pose(position=(x, y, z), orientation=xyzw_from_matrix(rotation))
 
 
