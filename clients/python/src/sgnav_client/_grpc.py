@@ -39,6 +39,7 @@ from .types import (
     Explanation,
     FrontierInfo,
     GoalCandidate,
+    GoalRejection,
     GraphEdge,
     GraphNode,
     MapImage,
@@ -253,6 +254,15 @@ def decision_from_pb(d: pb.Decision) -> Decision:
             reason=d.timings_ms.reason,
             plan=d.timings_ms.plan,
             total=d.timings_ms.total,
+        ),
+        goal_rejections=tuple(
+            GoalRejection(
+                node_id=r.node_id,
+                label=r.label,
+                position=_point(r.position),
+                reason=r.reason,
+            )
+            for r in d.goal_rejections
         ),
     )
 

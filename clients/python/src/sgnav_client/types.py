@@ -332,6 +332,29 @@ class GoalCandidate:
 
 
 @dataclass(frozen=True)
+class GoalRejection:
+    """A goal candidate the navigator gave up on at this frame, and why."""
+
+    node_id: str
+    label: str
+    position: Point2
+    reason: str
+    extra: dict[str, Any] = dc_field(default_factory=dict)
+
+    _KNOWN = frozenset({"node_id", "label", "position", "reason"})
+
+    @classmethod
+    def from_json(cls, obj: JsonObject) -> GoalRejection:
+        return cls(
+            node_id=_str(obj.get("node_id")),
+            label=_str(obj.get("label")),
+            position=_point2(obj.get("position") or (0.0, 0.0)),
+            reason=_str(obj.get("reason")),
+            extra=_extra(obj, cls._KNOWN),
+        )
+
+
+@dataclass(frozen=True)
 class FrontierInfo:
     """One frontier cluster considered by the planner."""
 
@@ -403,6 +426,7 @@ class Decision:
     goal_candidate: GoalCandidate | None
     frontiers: tuple[FrontierInfo, ...]
     timings_ms: Timings
+    goal_rejections: tuple[GoalRejection, ...] = ()
     extra: dict[str, Any] = dc_field(default_factory=dict)
 
     _KNOWN = frozenset(
@@ -416,6 +440,7 @@ class Decision:
             "target",
             "explanation",
             "goal_candidate",
+            "goal_rejections",
             "frontiers",
             "timings_ms",
         }
@@ -436,6 +461,9 @@ class Decision:
             goal_candidate=None if gc is None else GoalCandidate.from_json(gc),
             frontiers=tuple(FrontierInfo.from_json(f) for f in obj.get("frontiers") or ()),
             timings_ms=Timings.from_json(obj.get("timings_ms") or {}),
+            goal_rejections=tuple(
+                GoalRejection.from_json(r) for r in obj.get("goal_rejections") or ()
+            ),
             extra=_extra(obj, cls._KNOWN),
         )
 

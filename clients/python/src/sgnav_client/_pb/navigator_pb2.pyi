@@ -258,6 +258,18 @@ class GoalCandidate(_message.Message):
     distance_m: float
     def __init__(self, node_id: _Optional[str] = ..., label: _Optional[str] = ..., credibility: _Optional[float] = ..., threshold: _Optional[float] = ..., observations: _Optional[int] = ..., position: _Optional[_Union[Point2, _Mapping]] = ..., distance_m: _Optional[float] = ...) -> None: ...
 
+class GoalRejection(_message.Message):
+    __slots__ = ("node_id", "label", "position", "reason")
+    NODE_ID_FIELD_NUMBER: _ClassVar[int]
+    LABEL_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    node_id: str
+    label: str
+    position: Point2
+    reason: str
+    def __init__(self, node_id: _Optional[str] = ..., label: _Optional[str] = ..., position: _Optional[_Union[Point2, _Mapping]] = ..., reason: _Optional[str] = ...) -> None: ...
+
 class FrontierInfo(_message.Message):
     __slots__ = ("id", "position", "distance_m", "score")
     ID_FIELD_NUMBER: _ClassVar[int]
@@ -287,7 +299,7 @@ class Timings(_message.Message):
     def __init__(self, decode: _Optional[float] = ..., map: _Optional[float] = ..., plan: _Optional[float] = ..., total: _Optional[float] = ..., graph: _Optional[float] = ..., reason: _Optional[float] = ...) -> None: ...
 
 class Decision(_message.Message):
-    __slots__ = ("seq", "step", "action", "waypoint", "path", "mode", "target", "explanation", "goal_candidate", "timings_ms", "frontiers")
+    __slots__ = ("seq", "step", "action", "waypoint", "path", "mode", "target", "explanation", "goal_candidate", "timings_ms", "frontiers", "goal_rejections")
     SEQ_FIELD_NUMBER: _ClassVar[int]
     STEP_FIELD_NUMBER: _ClassVar[int]
     ACTION_FIELD_NUMBER: _ClassVar[int]
@@ -299,6 +311,7 @@ class Decision(_message.Message):
     GOAL_CANDIDATE_FIELD_NUMBER: _ClassVar[int]
     TIMINGS_MS_FIELD_NUMBER: _ClassVar[int]
     FRONTIERS_FIELD_NUMBER: _ClassVar[int]
+    GOAL_REJECTIONS_FIELD_NUMBER: _ClassVar[int]
     seq: int
     step: int
     action: str
@@ -310,7 +323,8 @@ class Decision(_message.Message):
     goal_candidate: GoalCandidate
     timings_ms: Timings
     frontiers: _containers.RepeatedCompositeFieldContainer[FrontierInfo]
-    def __init__(self, seq: _Optional[int] = ..., step: _Optional[int] = ..., action: _Optional[str] = ..., waypoint: _Optional[_Union[Point2, _Mapping]] = ..., path: _Optional[_Iterable[_Union[Point2, _Mapping]]] = ..., mode: _Optional[str] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., explanation: _Optional[_Union[Explanation, _Mapping]] = ..., goal_candidate: _Optional[_Union[GoalCandidate, _Mapping]] = ..., timings_ms: _Optional[_Union[Timings, _Mapping]] = ..., frontiers: _Optional[_Iterable[_Union[FrontierInfo, _Mapping]]] = ...) -> None: ...
+    goal_rejections: _containers.RepeatedCompositeFieldContainer[GoalRejection]
+    def __init__(self, seq: _Optional[int] = ..., step: _Optional[int] = ..., action: _Optional[str] = ..., waypoint: _Optional[_Union[Point2, _Mapping]] = ..., path: _Optional[_Iterable[_Union[Point2, _Mapping]]] = ..., mode: _Optional[str] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., explanation: _Optional[_Union[Explanation, _Mapping]] = ..., goal_candidate: _Optional[_Union[GoalCandidate, _Mapping]] = ..., timings_ms: _Optional[_Union[Timings, _Mapping]] = ..., frontiers: _Optional[_Iterable[_Union[FrontierInfo, _Mapping]]] = ..., goal_rejections: _Optional[_Iterable[_Union[GoalRejection, _Mapping]]] = ...) -> None: ...
 
 class Vec3(_message.Message):
     __slots__ = ("x", "y", "z")
