@@ -4,14 +4,14 @@
 
 use crate::api;
 use crate::config::Config;
-use crate::geom::{Intrinsics, Pose};
-use crate::mapping::{self, FmmWorkspace, bench_support};
-use crate::navigation::Navigator;
-use crate::perception::{
-    self, ImageData, Limits, RawDetection, RawFrame, RawImage, encode_png16_mm, encode_rle,
-};
 use crate::session::spec::{CameraRequest, CreateSessionRequest, OptionsRequest, SessionSpec};
 use base64::Engine;
+use sgnav_core::geom::{Intrinsics, Pose};
+use sgnav_core::mapping::{self, FmmWorkspace, bench_support};
+use sgnav_core::navigation::Navigator;
+use sgnav_core::perception::{
+    self, ImageData, Limits, RawDetection, RawFrame, RawImage, encode_rle,
+};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicIsize, Ordering};
@@ -85,7 +85,7 @@ pub struct BenchArgs {
     /// With --llm-url: measure batched versus per-pair edge prompts and LLM requests per
     /// episode against that endpoint, instead of the in-process stages and load runs.
     #[command(flatten)]
-    pub llm: crate::sim::runner::LlmEndpointArgs,
+    pub llm: sgnav_sim::runner::LlmEndpointArgs,
     /// Object pairs per batched edge prompt.
     #[arg(long, default_value_t = 16)]
     pub llm_batch_pairs: usize,
@@ -188,8 +188,7 @@ fn synthetic_frames(k: &Intrinsics) -> anyhow::Result<Vec<SyntheticFrame>> {
                 bench_support::ROOM_HALF_SIDE_M,
                 bench_support::ROOM_WALL_HEIGHT_M,
             );
-            let png =
-                encode_png16_mm(&depth, k.width, k.height).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let png = sgnav_codec::encode_png16_mm(&depth, k.width, k.height)?;
             Ok(SyntheticFrame {
                 pose,
                 png_b64: base64::engine::general_purpose::STANDARD.encode(png),
@@ -265,8 +264,8 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut params = spec.nav_params(&cfg);
     params.look_around = false;
     let before = live_bytes();
-    let reasoner: Arc<dyn crate::reasoning::Reasoner> =
-        Arc::new(crate::reasoning::EmbeddedReasoner::builtin()?);
+    let reasoner: Arc<dyn sgnav_core::reasoning::Reasoner> =
+        Arc::new(sgnav_core::reasoning::EmbeddedReasoner::builtin()?);
     let mut nav = Navigator::new(params.clone(), reasoner).map_err(anyhow::Error::msg)?;
     let mut map_ms = Vec::new();
     let mut plan_ms = Vec::new();
@@ -341,8 +340,8 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
 /// Scene-graph update for a frame with 10 detections on a graph of 200 objects, and the
 /// reasoner traffic per confirmed object.
 fn graph_bench(args: &BenchArgs) -> anyhow::Result<()> {
-    let mut scene =
-        crate::graph::bench_support::bench_scene(200, 10).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut scene = sgnav_core::graph::bench_support::bench_scene(200, 10)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let seeded = scene.graph.stats();
     let mut ms = Vec::new();
     let mut detections = 0;
@@ -582,7 +581,7 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(url) = &args.llm.llm_url {
-        let ep = crate::sim::runner::llm_endpoint(url, &args.llm.llm_model, &args.llm.llm_dialect)?;
+        let ep = crate::sim_launch::llm_endpoint(url, &args.llm.llm_model, &args.llm.llm_dialect)?;
         return crate::bench_llm::run(crate::bench_llm::LlmBenchArgs {
             url: url.clone(),
             model: args.llm.llm_model.clone(),

@@ -144,7 +144,7 @@ async fn relation_table(args: &LlmBenchArgs, ep: &EndpointConfig) -> anyhow::Res
 #[derive(clap::Parser)]
 struct SimCli {
     #[command(flatten)]
-    sim: crate::sim::runner::SimArgs,
+    sim: sgnav_sim::runner::SimArgs,
 }
 
 async fn episodes(args: &LlmBenchArgs, suite: &str, cold: bool) -> anyhow::Result<()> {
@@ -192,7 +192,7 @@ async fn episodes(args: &LlmBenchArgs, suite: &str, cold: bool) -> anyhow::Resul
         if cold { " --server-per-episode" } else { "" },
         args.url
     );
-    crate::sim::runner::run(cli.sim).await?;
+    sgnav_sim::runner::run(cli.sim, Some(crate::sim_launch::launcher())).await?;
     let summary = std::fs::read_to_string(out.join("summary.md"))?;
     let traffic = summary
         .split_once("\nLLM traffic")

@@ -19,7 +19,7 @@ pub struct Config {
     /// The online scene graph (objects, groups, rooms, edges); e.g.
     /// `[graph.groups] extra_related_pairs = [["desk", "lamp"]]` extends the paper's
     /// related-category dictionary.
-    pub graph: crate::graph::GraphConfig,
+    pub graph: sgnav_core::graph::GraphConfig,
     /// The shared LLM pool for sessions with `reasoner: llm`; e.g.
     /// `[[llm.endpoints]] base_url = "http://gpu-host:8000/v1"`, `model = "..."`,
     /// `dialect = "json_schema"`. No endpoints: only the embedded reasoner is offered.
@@ -330,10 +330,10 @@ impl Config {
         if self.navigation.reasoner.trim() == "llm" && self.llm.endpoints.is_empty() {
             bad.push("navigation.reasoner is llm but llm.endpoints is empty".to_string());
         }
-        if let Err(e) = crate::navigation::Policy::parse(&self.navigation.policy) {
+        if let Err(e) = sgnav_core::navigation::Policy::parse(&self.navigation.policy) {
             bad.push(format!("navigation.policy: {e}"));
         }
-        if let Err(e) = crate::navigation::Reasoner::parse(&self.navigation.reasoner) {
+        if let Err(e) = sgnav_core::navigation::Reasoner::parse(&self.navigation.reasoner) {
             bad.push(format!("navigation.reasoner: {e}"));
         }
         if self.server.listen.parse::<std::net::SocketAddr>().is_err() {
@@ -342,7 +342,7 @@ impl Config {
                 self.server.listen
             ));
         }
-        if let Err(e) = crate::graph::OnlineGraph::new(self.graph.clone()) {
+        if let Err(e) = sgnav_core::graph::OnlineGraph::new(self.graph.clone()) {
             bad.push(format!("graph: {e}"));
         }
         if bad.is_empty() {

@@ -32,7 +32,7 @@ enum Command {
         listen: Option<String>,
     },
     /// Play the robot: ObjectNav episodes in simulated houses through the public API.
-    Sim(Box<sgnav::sim::runner::SimArgs>),
+    Sim(Box<sgnav_sim::runner::SimArgs>),
     /// Measure per-frame stage times, session memory and throughput under load.
     Bench(sgnav::bench::BenchArgs),
 }
@@ -68,7 +68,9 @@ fn main() -> ExitCode {
                 sgnav::api::serve(Arc::new(cfg), listener, sgnav::api::shutdown_signal()).await
             }
             Command::Bench(args) => sgnav::bench::run(args).await,
-            Command::Sim(args) => sgnav::sim::runner::run(*args).await,
+            Command::Sim(args) => {
+                sgnav_sim::runner::run(*args, Some(sgnav::sim_launch::launcher())).await
+            }
         }
     });
     match result {

@@ -8,7 +8,7 @@ use common::world::{Robot, Room};
 use common::{TestServer, camera};
 use sgnav::api::pb;
 use sgnav::api::pb::navigator_client::NavigatorClient;
-use sgnav::geom::Intrinsics;
+use sgnav_core::geom::Intrinsics;
 use tokio_stream::StreamExt;
 use tonic::Code;
 use tonic::transport::Channel;
@@ -47,7 +47,7 @@ fn frame(seq: u64, robot: &Robot, room: &Room, k: &Intrinsics) -> pb::Frame {
         .filter_map(|(i, b)| {
             let mask: Vec<bool> = view.instance.iter().map(|&x| x == i as u32 + 1).collect();
             (mask.iter().filter(|&&m| m).count() >= 30).then(|| {
-                let rle = sgnav::perception::encode_rle(&mask, k.height, k.width);
+                let rle = sgnav_codec::encode_rle(&mask, k.height, k.width);
                 pb::Detection {
                     label: b.label.clone(),
                     score: 0.9,
@@ -73,7 +73,7 @@ fn frame(seq: u64, robot: &Robot, room: &Room, k: &Intrinsics) -> pb::Frame {
         }),
         depth: Some(pb::Image {
             encoding: "f32_m".to_string(),
-            data: sgnav::perception::encode_f32_m(&view.depth_m),
+            data: sgnav_codec::encode_f32_m(&view.depth_m),
         }),
         rgb: None,
         detections,

@@ -127,7 +127,7 @@ async fn bad_frames_get_typed_problems_and_other_sessions_keep_working() {
     f.bystander_ok(next()).await;
 
     // Depth size mismatch: 422.
-    let small = sgnav::perception::encode_png16_mm(&vec![1.0; 16 * 12], 16, 12).expect("png");
+    let small = sgnav_codec::encode_png16_mm(&vec![1.0; 16 * 12], 16, 12).expect("png");
     let mut body = f.good_frame(1);
     body["depth"]["data"] = json!(b64(&small));
     let (s, p) = problem(f.post(&f.victim, &body).await).await;

@@ -9,7 +9,7 @@ use std::process::Command;
 
 fn metadata() -> PathBuf {
     let p =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join(sgnav::sim::runner::DEFAULT_PROCTHOR_METADATA);
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(sgnav_sim::runner::DEFAULT_PROCTHOR_METADATA);
     assert!(
         p.exists(),
         "{} is missing: run `bash scripts/fetch_scenes.sh`",

@@ -1,63 +1,10 @@
-//! HTTP JSON bodies that have no domain type of their own, and their conversion into the
-//! perception layer's raw frame. Numbers that must be finite are read as `Option<f64>` so
-//! that `null`/NaN reach validation and come back as a 422 naming the field.
+//! The HTTP frame body (`sgnav_client::wire::FrameJson`) into the perception layer's raw
+//! frame, and the health body. Numbers that must be finite arrive as `Option<f64>` so that
+//! `null`/NaN reach validation and come back as a 422 naming the field.
 
-use crate::perception::{ImageData, RawDetection, RawFrame, RawImage, RawMask};
-use crate::session::SessionInfo;
-use serde::{Deserialize, Serialize};
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PoseJson {
-    pub position: Vec<Option<f64>>,
-    pub orientation: Vec<Option<f64>>,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ImageJson {
-    pub encoding: String,
-    /// Base64 (standard alphabet, padding optional).
-    pub data: String,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MaskJson {
-    /// `[height, width]`.
-    pub size: [u32; 2],
-    pub counts: Vec<u32>,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DetectionJson {
-    pub label: String,
-    pub score: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub bbox: Option<Vec<Option<f64>>>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub mask: Option<MaskJson>,
-}
-
-/// `POST /v1/sessions/{id}/frames` body.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FrameJson {
-    pub seq: u64,
-    pub timestamp_s: Option<f64>,
-    pub pose: PoseJson,
-    pub depth: ImageJson,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rgb: Option<ImageJson>,
-    #[serde(default)]
-    pub detections: Vec<DetectionJson>,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct SessionList {
-    pub sessions: Vec<SessionInfo>,
-}
+use serde::Serialize;
+pub use sgnav_client::wire::{FrameJson, SessionList};
+use sgnav_core::perception::{ImageData, RawDetection, RawFrame, RawImage, RawMask};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Health {

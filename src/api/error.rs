@@ -1,14 +1,10 @@
 //! The API's one error type and its one mapping to HTTP status, RFC 9457 problem type and
 //! gRPC code. Every layer's error converts into it exactly once, here.
 
-use crate::perception::{InputErrorKind, PerceptionError};
 use crate::session::{CreateError, FrameError, SessionError, SpecError};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::Serialize;
-
-/// Prefix of every problem `type`; the slug after it is stable across releases.
-pub const PROBLEM_TYPE_PREFIX: &str = "urn:sgnav:problem:";
+use sgnav_core::perception::{InputErrorKind, PerceptionError};
 
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum ApiError {
@@ -49,17 +45,7 @@ pub enum ApiError {
     Internal(String),
 }
 
-/// RFC 9457 problem details body.
-#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
-pub struct Problem {
-    #[serde(rename = "type")]
-    pub problem_type: String,
-    pub title: String,
-    pub status: u16,
-    pub detail: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub field: Option<String>,
-}
+pub use sgnav_client::wire::{PROBLEM_TYPE_PREFIX, Problem};
 
 impl ApiError {
     pub fn status(&self) -> StatusCode {

@@ -10,12 +10,8 @@ pub mod http;
 pub mod json;
 mod sse;
 
-/// Generated gRPC contract `sgnav.v1`.
-#[allow(clippy::all, missing_docs)]
-pub mod pb {
-    tonic::include_proto!("sgnav.v1");
-    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("sgnav_descriptor");
-}
+/// The gRPC contract `sgnav.v1`, generated in `sgnav-client`.
+pub use sgnav_client::pb;
 
 use crate::config::Config;
 use crate::metrics::{Metrics, RejectLabels};

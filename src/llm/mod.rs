@@ -1,6 +1,7 @@
 //! The shared LLM layer: OpenAI-compatible endpoints behind one pool that every session
-//! uses. It knows questions and answers, not scene graphs: the reasoning layer turns graph
-//! content into [`Query`] values and reads [`Reply`] values back.
+//! uses, and the [`LlmReasoner`] that puts the core's `Reasoner` interface on top of it.
+//! The pool knows questions and answers, not scene graphs: the reasoner turns graph content
+//! into [`Query`] values and reads [`Reply`] values back.
 
 mod breaker;
 mod cache;
@@ -11,8 +12,10 @@ mod pool;
 pub mod prompts;
 pub mod query;
 mod queue;
+mod reasoner;
 
 pub use config::{Dialect, EndpointConfig, LlmConfig};
 pub use metrics::LlmMetrics;
 pub use pool::{LlmError, LlmPool, PoolStatus, SessionLlmStats, Ticket};
 pub use query::{Priority, Query, Reply, SubgraphText};
+pub use reasoner::{LlmReasoner, LlmTraffic, Outstanding};

@@ -13,19 +13,7 @@ pub const TEMPLATE_VERSION: &str = "sgnav-prompts-v1";
 
 /// The relations the edge prompt offers (the paper's list, with the inverses the graph
 /// needs to state both directions of a vertical relation). "none" is also accepted.
-pub const RELATIONS: [&str; 11] = [
-    "on",
-    "under",
-    "above",
-    "below",
-    "inside",
-    "contains",
-    "next to",
-    "near",
-    "behind",
-    "in front of",
-    "opposite to",
-];
+pub use sgnav_core::vocab::RELATIONS;
 
 /// What one request sends: a system and a user message, and the schema of the reply.
 #[derive(Debug, Clone, PartialEq)]

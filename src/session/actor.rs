@@ -3,11 +3,10 @@
 
 use super::error::SessionError;
 use super::spec::SessionSpec;
-use crate::graph::SceneGraph;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
-use crate::navigation::{Decision, MapImage, Mode, Navigator};
-use crate::perception::Frame;
-use serde::Serialize;
+use sgnav_client::wire::{Decision, SceneGraph};
+use sgnav_core::navigation::{MapImage, Navigator};
+use sgnav_core::perception::Frame;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -36,73 +35,7 @@ pub(crate) enum Command {
     },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SessionState {
-    Active,
-    Failed,
-    Closed,
-}
-
-impl SessionState {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Active => "active",
-            Self::Failed => "failed",
-            Self::Closed => "closed",
-        }
-    }
-}
-
-/// The public view of a session (`GET /v1/sessions/{id}`), republished after every frame.
-#[derive(Debug, Clone, Serialize)]
-pub struct SessionInfo {
-    pub session_id: String,
-    pub goal: String,
-    pub goal_label: String,
-    pub camera: super::spec::CameraSpec,
-    pub agent: super::spec::AgentSpec,
-    pub options: super::spec::OptionsSpec,
-    pub state: SessionState,
-    pub step: u64,
-    pub frames: u64,
-    pub mode: Mode,
-    pub last_seq: Option<u64>,
-    pub created_at_s: f64,
-    pub last_decision_at_s: Option<f64>,
-    pub error: Option<String>,
-    pub reasoning: ReasoningStats,
-}
-
-/// Reasoner traffic of one session, for operators and the dashboard.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct ReasoningStats {
-    /// Questions the LLM pool dispatched to an endpoint for this session (zero with the
-    /// embedded reasoner); edge pairs merged into one prompt count one each.
-    pub llm_calls: u64,
-    /// Questions this session asked of the pool, however they were answered.
-    pub llm_questions: u64,
-    /// Questions answered by the LLM (by a request, a cache hit or a shared flight).
-    pub llm_answered: u64,
-    /// Questions answered from the pool's cache at once.
-    pub llm_cache_hits: u64,
-    /// Questions that failed (deadline, breaker open, endpoint error, invalid reply).
-    pub llm_failed: u64,
-    /// Questions the embedded reasoner answered because the LLM's failed.
-    pub llm_fallbacks: u64,
-    /// Subgraph scores, summed over decisions, that were the embedded reasoner's stand-in
-    /// for an LLM answer not back by the decision deadline (or failed).
-    pub llm_stand_in_scores: u64,
-    /// Requests the paper's protocol would have sent by now without a cache (see
-    /// `Navigator::uncached_protocol_requests`).
-    pub uncached_protocol_requests: u64,
-    /// Subgraph chains of thought answered by the reasoner.
-    pub chains_run: u64,
-    /// Subgraph chains of thought answered from the signature cache.
-    pub cache_hits: u64,
-    /// `cache_hits / (chains_run + cache_hits)`; absent before the first scoring.
-    pub cache_hit_rate: Option<f64>,
-}
+pub use sgnav_client::wire::{ReasoningStats, SessionInfo, SessionState};
 
 /// Pushed to `GET /v1/sessions/{id}/events` subscribers.
 #[derive(Debug, Clone)]
@@ -123,7 +56,7 @@ pub(crate) struct Actor {
     pub spec: Arc<SessionSpec>,
     pub nav: Navigator,
     /// The navigator's reasoner when it is the LLM one: the actor waits on it.
-    pub llm: Option<Arc<crate::reasoning::LlmReasoner>>,
+    pub llm: Option<Arc<crate::llm::LlmReasoner>>,
     pub sync_timeout: Duration,
     pub decision_deadline: Duration,
     pub metrics: Arc<Metrics>,
@@ -208,7 +141,7 @@ impl Actor {
                 let _ = reply.send(result);
             }
             Command::Graph { reply } => {
-                let _ = reply.send(Ok(self.nav.graph(&self.id)));
+                let _ = reply.send(Ok(crate::contract::graph(self.nav.graph(&self.id))));
             }
         }
     }
@@ -345,7 +278,7 @@ impl Actor {
         ingested.reason_ms = reason_started.elapsed().as_secs_f64() * 1000.0;
         let nav = &mut self.nav;
         let mut decision = match catch_unwind(AssertUnwindSafe(|| nav.conclude(ingested))) {
-            Ok(d) => d,
+            Ok(d) => crate::contract::decision(d),
             Err(payload) => return Err(self.fail(frame.seq, payload.as_ref())),
         };
         decision.timings_ms.decode = decode_ms;

@@ -5,13 +5,14 @@ use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix
 use super::error::SessionError;
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
 use crate::config::Config;
-use crate::graph::SceneGraph;
 use crate::llm::LlmPool;
+use crate::llm::LlmReasoner;
 use crate::metrics::{Metrics, OutcomeLabels};
-use crate::navigation::{Decision, MapImage, Mode, Navigator};
-use crate::perception::{self, Limits, PerceptionError, RawFrame};
-use crate::reasoning::{EmbeddedReasoner, LlmReasoner, Reasoner};
 use dashmap::DashMap;
+use sgnav_client::wire::{Decision, SceneGraph};
+use sgnav_core::navigation::{MapImage, Navigator};
+use sgnav_core::perception::{self, Limits, PerceptionError, RawFrame};
+use sgnav_core::reasoning::{EmbeddedReasoner, Reasoner};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -188,11 +189,11 @@ impl Registry {
             goal_label: spec.goal_label.clone(),
             camera: spec.camera,
             agent: spec.agent,
-            options: spec.options.clone(),
+            options: spec.wire_options(),
             state: SessionState::Active,
             step: 0,
             frames: 0,
-            mode: Mode::LookAround,
+            mode: sgnav_client::wire::Mode::LookAround,
             last_seq: None,
             created_at_s: unix_now_s(),
             last_decision_at_s: None,
@@ -204,13 +205,15 @@ impl Registry {
         let (events, _) = broadcast::channel(64);
         let cancel = CancellationToken::new();
         let llm = match (spec.options.reasoner, &self.llm) {
-            (crate::navigation::Reasoner::Llm, Some(pool)) => Some(Arc::new(LlmReasoner::new(
-                pool.clone(),
-                &id,
-                self.embedded.clone(),
-                spec.options.sync_llm,
-            ))),
-            (crate::navigation::Reasoner::Llm, None) => {
+            (sgnav_core::navigation::Reasoner::Llm, Some(pool)) => {
+                Some(Arc::new(LlmReasoner::new(
+                    pool.clone(),
+                    &id,
+                    self.embedded.clone(),
+                    spec.options.sync_llm,
+                )))
+            }
+            (sgnav_core::navigation::Reasoner::Llm, None) => {
                 return Err(CreateError::Internal(
                     "reasoner llm without an LLM pool".to_string(),
                 ));

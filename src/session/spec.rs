@@ -2,98 +2,16 @@
 //! service configuration so the actor never re-validates them.
 
 use crate::config::Config;
-use crate::geom::Intrinsics;
-use crate::mapping::{GridSpec, IntegrateParams};
-use crate::navigation::{NavParams, OptionError, Policy, Reasoner};
-use crate::perception::LiftParams;
 use serde::{Deserialize, Serialize};
+pub use sgnav_client::wire::{
+    AgentRequest, AgentSpec, CameraRequest, CameraSpec, CreateSessionRequest, OptionsRequest,
+};
+use sgnav_core::geom::Intrinsics;
+use sgnav_core::mapping::{GridSpec, IntegrateParams};
+use sgnav_core::navigation::{NavParams, OptionError, Policy, Reasoner};
+use sgnav_core::perception::LiftParams;
 
-/// Camera as a client describes it: full intrinsics or a horizontal field of view.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CameraRequest {
-    pub width: u32,
-    pub height: u32,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fx: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fy: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cx: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cy: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub hfov_deg: Option<f64>,
-}
-
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AgentRequest {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub height_m: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub radius_m: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub forward_step_m: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub turn_deg: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub camera_height_m: Option<f64>,
-}
-
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OptionsRequest {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub policy: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub reasoner: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub seed: Option<u64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub max_steps: Option<u32>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub success_distance_m: Option<f64>,
-    /// With `reasoner: llm`: each frame waits for all its LLM answers (up to
-    /// `llm.sync_timeout_ms`) instead of deciding at `llm.decision_deadline_ms` with what is
-    /// known. For reproducible evaluation, not for robots.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sync_llm: Option<bool>,
-}
-
-/// `POST /v1/sessions` body.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CreateSessionRequest {
-    pub goal: String,
-    pub camera: CameraRequest,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub agent: Option<AgentRequest>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub options: Option<OptionsRequest>,
-}
-
-/// Resolved agent body and motion model.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct AgentSpec {
-    pub height_m: f64,
-    pub radius_m: f64,
-    pub forward_step_m: f64,
-    pub turn_deg: f64,
-    pub camera_height_m: f64,
-}
-
-/// Resolved camera, always with full intrinsics.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CameraSpec {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-}
-
+/// Resolved options, with the policy and reasoner as the core's types.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OptionsSpec {
     pub policy: Policy,
@@ -222,6 +140,19 @@ impl SessionSpec {
             credibility_threshold: n.credibility_threshold as f32,
             max_verify_observations: n.max_verify_observations,
             graph: cfg.graph.clone(),
+        }
+    }
+
+    /// The options as the contract reports them.
+    pub fn wire_options(&self) -> sgnav_client::wire::OptionsSpec {
+        let o = &self.options;
+        sgnav_client::wire::OptionsSpec {
+            policy: o.policy.as_str().to_string(),
+            reasoner: o.reasoner.as_str().to_string(),
+            seed: o.seed,
+            max_steps: o.max_steps,
+            success_distance_m: o.success_distance_m,
+            sync_llm: o.sync_llm,
         }
     }
 

@@ -7,7 +7,7 @@ pub mod world;
 use base64::Engine;
 use serde_json::{Value, json};
 use sgnav::config::Config;
-use sgnav::geom::Intrinsics;
+use sgnav_core::geom::Intrinsics;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use tokio::sync::oneshot;
@@ -115,7 +115,7 @@ pub fn detections(room: &Room, view: &View, k: &Intrinsics) -> Vec<Value> {
         if mask.iter().filter(|&&m| m).count() < 30 {
             continue;
         }
-        let rle = sgnav::perception::encode_rle(&mask, k.height, k.width);
+        let rle = sgnav_codec::encode_rle(&mask, k.height, k.width);
         out.push(json!({
             "label": b.label,
             "score": 0.9,
@@ -128,8 +128,7 @@ pub fn detections(room: &Room, view: &View, k: &Intrinsics) -> Vec<Value> {
 pub fn frame_json(seq: u64, robot: &Robot, room: &Room, k: &Intrinsics) -> Value {
     let pose = robot.pose();
     let view = room.render(k, &pose);
-    let png =
-        sgnav::perception::encode_png16_mm(&view.depth_m, k.width, k.height).expect("encode depth");
+    let png = sgnav_codec::encode_png16_mm(&view.depth_m, k.width, k.height).expect("encode depth");
     let p = pose.position();
     json!({
         "seq": seq,

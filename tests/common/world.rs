@@ -4,7 +4,7 @@
 
 #![allow(dead_code)]
 
-use sgnav::geom::{Intrinsics, Pose};
+use sgnav_core::geom::{Intrinsics, Pose};
 
 #[derive(Debug, Clone)]
 pub struct Box3 {
