@@ -67,7 +67,7 @@ class CreateSessionRequest(_message.Message):
     def __init__(self, goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ...) -> None: ...
 
 class Session(_message.Message):
-    __slots__ = ("session_id", "goal", "camera", "agent", "options", "state", "step", "mode", "last_seq", "created_at_s", "last_decision_at_s", "error", "frames", "llm_calls", "reasoning_chains", "reasoning_cache_hits")
+    __slots__ = ("session_id", "goal", "camera", "agent", "options", "state", "step", "mode", "last_seq", "created_at_s", "last_decision_at_s", "error", "frames", "llm_calls", "reasoning_chains", "reasoning_cache_hits", "goal_label", "reasoning")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     GOAL_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FIELD_NUMBER: _ClassVar[int]
@@ -84,6 +84,8 @@ class Session(_message.Message):
     LLM_CALLS_FIELD_NUMBER: _ClassVar[int]
     REASONING_CHAINS_FIELD_NUMBER: _ClassVar[int]
     REASONING_CACHE_HITS_FIELD_NUMBER: _ClassVar[int]
+    GOAL_LABEL_FIELD_NUMBER: _ClassVar[int]
+    REASONING_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     goal: str
     camera: Camera
@@ -100,7 +102,35 @@ class Session(_message.Message):
     llm_calls: int
     reasoning_chains: int
     reasoning_cache_hits: int
-    def __init__(self, session_id: _Optional[str] = ..., goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ..., state: _Optional[str] = ..., step: _Optional[int] = ..., mode: _Optional[str] = ..., last_seq: _Optional[int] = ..., created_at_s: _Optional[float] = ..., last_decision_at_s: _Optional[float] = ..., error: _Optional[str] = ..., frames: _Optional[int] = ..., llm_calls: _Optional[int] = ..., reasoning_chains: _Optional[int] = ..., reasoning_cache_hits: _Optional[int] = ...) -> None: ...
+    goal_label: str
+    reasoning: ReasoningStats
+    def __init__(self, session_id: _Optional[str] = ..., goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ..., state: _Optional[str] = ..., step: _Optional[int] = ..., mode: _Optional[str] = ..., last_seq: _Optional[int] = ..., created_at_s: _Optional[float] = ..., last_decision_at_s: _Optional[float] = ..., error: _Optional[str] = ..., frames: _Optional[int] = ..., llm_calls: _Optional[int] = ..., reasoning_chains: _Optional[int] = ..., reasoning_cache_hits: _Optional[int] = ..., goal_label: _Optional[str] = ..., reasoning: _Optional[_Union[ReasoningStats, _Mapping]] = ...) -> None: ...
+
+class ReasoningStats(_message.Message):
+    __slots__ = ("llm_calls", "llm_questions", "llm_answered", "llm_cache_hits", "llm_failed", "llm_fallbacks", "llm_stand_in_scores", "uncached_protocol_requests", "chains_run", "cache_hits", "cache_hit_rate")
+    LLM_CALLS_FIELD_NUMBER: _ClassVar[int]
+    LLM_QUESTIONS_FIELD_NUMBER: _ClassVar[int]
+    LLM_ANSWERED_FIELD_NUMBER: _ClassVar[int]
+    LLM_CACHE_HITS_FIELD_NUMBER: _ClassVar[int]
+    LLM_FAILED_FIELD_NUMBER: _ClassVar[int]
+    LLM_FALLBACKS_FIELD_NUMBER: _ClassVar[int]
+    LLM_STAND_IN_SCORES_FIELD_NUMBER: _ClassVar[int]
+    UNCACHED_PROTOCOL_REQUESTS_FIELD_NUMBER: _ClassVar[int]
+    CHAINS_RUN_FIELD_NUMBER: _ClassVar[int]
+    CACHE_HITS_FIELD_NUMBER: _ClassVar[int]
+    CACHE_HIT_RATE_FIELD_NUMBER: _ClassVar[int]
+    llm_calls: int
+    llm_questions: int
+    llm_answered: int
+    llm_cache_hits: int
+    llm_failed: int
+    llm_fallbacks: int
+    llm_stand_in_scores: int
+    uncached_protocol_requests: int
+    chains_run: int
+    cache_hits: int
+    cache_hit_rate: float
+    def __init__(self, llm_calls: _Optional[int] = ..., llm_questions: _Optional[int] = ..., llm_answered: _Optional[int] = ..., llm_cache_hits: _Optional[int] = ..., llm_failed: _Optional[int] = ..., llm_fallbacks: _Optional[int] = ..., llm_stand_in_scores: _Optional[int] = ..., uncached_protocol_requests: _Optional[int] = ..., chains_run: _Optional[int] = ..., cache_hits: _Optional[int] = ..., cache_hit_rate: _Optional[float] = ...) -> None: ...
 
 class GetSessionRequest(_message.Message):
     __slots__ = ("session_id",)
