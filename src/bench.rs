@@ -340,8 +340,7 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
 /// Scene-graph update for a frame with 10 detections on a graph of 200 objects, and the
 /// reasoner traffic per confirmed object.
 fn graph_bench(args: &BenchArgs) -> anyhow::Result<()> {
-    let mut scene = sgnav_core::graph::bench_support::bench_scene(200, 10)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut scene = sgnav_core::scenes::bench_scene(200, 10).map_err(|e| anyhow::anyhow!("{e}"))?;
     let seeded = scene.graph.stats();
     let mut ms = Vec::new();
     let mut detections = 0;

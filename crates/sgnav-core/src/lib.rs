@@ -17,4 +17,5 @@ pub mod mapping;
 pub mod navigation;
 pub mod perception;
 pub mod reasoning;
+pub mod scenes;
 pub mod vocab;

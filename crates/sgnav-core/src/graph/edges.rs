@@ -22,8 +22,14 @@ use super::geometry::{Aabb, BoxRelation, Verdict, box_relation, judge};
 use super::objects::{ObjectStore, ObjectTrack};
 use super::rooms::RoomMap;
 use super::types::{EdgeKind, EdgeRange, Provenance};
-use crate::reasoning::RelationRequest;
 use crate::vocab::{RELATIONS, canonical_relation};
+
+/// One batched edge prompt: "predict the most likely relationships between these pairs of
+/// objects". Answers come back in the same order, `None` where there is no relation.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RelationRequest {
+    pub pairs: Vec<(String, String)>,
+}
 
 /// A batch of pairs handed to the caller; answer it with
 /// [`OnlineGraph::apply_relations`](super::OnlineGraph::apply_relations).

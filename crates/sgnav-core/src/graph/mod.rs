@@ -2,12 +2,13 @@
 //! groups of related objects, rooms segmented from the occupancy map, and the edges between
 //! them, built incrementally as frames arrive.
 //!
-//! [`OnlineGraph::update`] does the per-frame work and never waits for a reasoner: relation
-//! questions for newly confirmed objects are queued as [`RelationBatch`]es that the caller
-//! takes, answers (remote LLM or embedded reasoner) and applies whenever it can. The public
-//! snapshot types are in [`types`], the shape of `GET /v1/sessions/{id}/graph`.
+//! [`OnlineGraph::update`] does the per-frame work and never calls a reasoner: relation
+//! questions for newly confirmed objects are queued as [`RelationBatch`]es, and room-type
+//! questions for rooms whose objects changed as [`RoomQuestion`]s; the caller takes them,
+//! answers them (remote LLM or embedded reasoner) and applies the answers whenever it can.
+//! So the graph depends on no reasoner, and reasoning depends on the graph. The snapshot
+//! types are in [`types`].
 
-pub mod bench_support;
 mod config;
 mod edges;
 mod geometry;
@@ -25,18 +26,16 @@ mod vocab;
 mod voxel;
 
 pub use config::{EdgeConfig, GraphConfig, GroupConfig, ObjectConfig, RoomConfig};
-pub use edges::{AppliedRelations, RelationBatch};
+pub use edges::{AppliedRelations, RelationBatch, RelationRequest};
 pub use objects::ObjectView;
 pub use rooms::RoomRegion;
-pub use scene_graph::{GraphStats, OnlineGraph, RoomView, UpdateReport};
+pub use scene_graph::{GraphStats, OnlineGraph, RoomQuestion, RoomView, UpdateReport};
 pub use signature::{Fnv1a, fnv1a64};
 pub use subgraph::{Subgraph, subgraphs_of};
 pub use types::{
     BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,
 };
 pub use vocab::{LabelKind, Vocabulary};
-
-pub use crate::reasoning::RelationRequest;
 
 /// What the graph refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

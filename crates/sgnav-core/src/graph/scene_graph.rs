@@ -2,10 +2,9 @@
 //!
 //! One update lifts and fuses the frame's detections, refreshes room segmentation when the
 //! explored area has grown enough, re-judges the edges whose evidence changed, queues
-//! relation questions for newly confirmed objects, and recomputes groups and room labels
-//! when their inputs changed. Nothing in it waits on a reasoner's network round trip: relation
-//! batches are taken and answered outside, and only room typing (rare, cached per room
-//! content) calls the reasoner inline.
+//! relation questions for newly confirmed objects and room-type questions for rooms whose
+//! objects changed, and recomputes groups and room labels when their inputs changed. It never
+//! calls a reasoner: the caller takes the questions, answers them and applies the answers.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::sync::Arc;
@@ -26,7 +25,6 @@ use super::vocab::{LabelKind, Vocabulary};
 use crate::geom::Intrinsics;
 use crate::mapping::OccupancyGrid;
 use crate::perception::{Frame, lift_detection};
-use crate::reasoning::Reasoner;
 
 /// Lifted points of a room detection kept as votes; a room-type detection spans a whole
 /// view, so a few points say where it looked.
@@ -107,8 +105,19 @@ struct RoomLabel {
     /// when the room's content changes.
     asked_for: Option<u64>,
     reasoner_answer: Option<(String, f32)>,
-    /// False while the reasoner's answer is provisional (an LLM question in flight).
-    settled: bool,
+    /// The label came from room detections, which win over the reasoner.
+    voted: bool,
+}
+
+/// "Which room type holds these objects?" for one room, asked when the room's object labels
+/// change. Answer it with [`OnlineGraph::apply_room_answer`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RoomQuestion {
+    pub room_id: u32,
+    /// Signature of `labels`: an answer lands only while the room still holds these.
+    pub signature: u64,
+    /// The room's confirmed objects' labels, sorted.
+    pub labels: Vec<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -138,6 +147,10 @@ pub struct OnlineGraph {
     votes: VecDeque<RoomVote>,
     segmented_area_m2: Option<f32>,
     room_type_requests: u64,
+    /// Room questions not taken yet, and those taken whose answer is not settled, by room.
+    room_questions: BTreeMap<u32, RoomQuestion>,
+    /// Which of `room_questions` have been handed out.
+    room_questions_taken: BTreeSet<u32>,
     version: u64,
     /// Provenance recorded on edges whose relation a reasoner proposed.
     relation_provenance: Provenance,
@@ -168,6 +181,8 @@ impl OnlineGraph {
             votes: VecDeque::new(),
             segmented_area_m2: None,
             room_type_requests: 0,
+            room_questions: BTreeMap::new(),
+            room_questions_taken: BTreeSet::new(),
             relation_provenance: Provenance::Llm,
             version: 0,
         })
@@ -188,7 +203,6 @@ impl OnlineGraph {
         camera: &Intrinsics,
         grid: &OccupancyGrid,
         step: u64,
-        reasoner: &dyn Reasoner,
     ) -> UpdateReport {
         let start = Instant::now();
         let mut report = UpdateReport {
@@ -341,8 +355,7 @@ impl OnlineGraph {
         if structure && self.refresh_groups() {
             changed = true;
         }
-        if (structure || new_votes || report.rooms_recomputed) && self.refresh_room_labels(reasoner)
-        {
+        if (structure || new_votes || report.rooms_recomputed) && self.refresh_room_labels() {
             changed = true;
         }
         if changed {
@@ -382,14 +395,61 @@ impl OnlineGraph {
         Ok(report)
     }
 
-    /// Whether some room's type is a provisional answer (an LLM question still open).
-    pub fn has_unsettled_rooms(&self) -> bool {
-        self.room_labels.values().any(|l| !l.settled)
+    /// Room-type questions queued since the last call (one per room whose objects changed).
+    /// Answer each with [`OnlineGraph::apply_room_answer`].
+    pub fn take_room_questions(&mut self) -> Vec<RoomQuestion> {
+        let fresh: Vec<RoomQuestion> = self
+            .room_questions
+            .iter()
+            .filter(|(id, _)| !self.room_questions_taken.contains(id))
+            .map(|(_, q)| q.clone())
+            .collect();
+        self.room_type_requests += fresh.len() as u64;
+        self.room_questions_taken
+            .extend(fresh.iter().map(|q| q.room_id));
+        fresh
     }
 
-    /// Asks again for room types whose answer was provisional; `true` if a label changed.
-    pub fn retry_room_labels(&mut self, reasoner: &dyn Reasoner) -> bool {
-        let changed = self.refresh_room_labels(reasoner);
+    /// Whether `question` still waits for a settled answer (the room's objects did not
+    /// change since it was asked).
+    pub fn room_question_open(&self, question: &RoomQuestion) -> bool {
+        self.room_questions
+            .get(&question.room_id)
+            .is_some_and(|q| q.signature == question.signature)
+    }
+
+    /// Lands a room-type answer. A `settled: false` answer (an LLM's stand-in while its
+    /// question is open) is shown but the question stays open for a later answer. Ignored
+    /// when the room's objects changed since the question (a newer one is queued). Returns
+    /// whether a label changed.
+    pub fn apply_room_answer(
+        &mut self,
+        question: &RoomQuestion,
+        answer: Option<(String, f32)>,
+        settled: bool,
+    ) -> bool {
+        if !self.room_question_open(question) {
+            return false;
+        }
+        if settled {
+            self.room_questions.remove(&question.room_id);
+            self.room_questions_taken.remove(&question.room_id);
+        }
+        let Some(label) = self.room_labels.get_mut(&question.room_id) else {
+            return false;
+        };
+        label.reasoner_answer = answer;
+        label.asked_for = settled.then_some(question.signature);
+        let before = (label.label.clone(), (label.confidence * 1000.0) as u32);
+        if !label.voted {
+            let (l, c) = label
+                .reasoner_answer
+                .clone()
+                .unwrap_or_else(|| (UNTYPED_ROOM.to_string(), 0.0));
+            label.label = l;
+            label.confidence = c.clamp(0.0, 1.0);
+        }
+        let changed = before != (label.label.clone(), (label.confidence * 1000.0) as u32);
         if changed {
             self.version += 1;
         }
@@ -404,21 +464,6 @@ impl OnlineGraph {
     /// Forgets a batch that will never be answered; `false` if it was not in flight.
     pub fn abandon_relations(&mut self, batch_id: u64) -> bool {
         self.edges.abandon(batch_id)
-    }
-
-    /// Takes every pending batch, answers it with `reasoner` and applies it: the whole loop
-    /// for the embedded reasoner. Returns the number of batches answered.
-    pub fn resolve_pending(&mut self, reasoner: &dyn Reasoner) -> usize {
-        self.relation_provenance = reasoner.provenance();
-        let batches = self.take_pending_relation_requests();
-        let mut done = 0;
-        for b in batches {
-            let answers = reasoner.relations_judged(&b.request.pairs).value;
-            if self.apply_relations(b.id, answers).is_ok() {
-                done += 1;
-            }
-        }
-        done
     }
 
     /// The label objects carry for `label` (synonyms folded), to match a goal against them.
@@ -754,9 +799,10 @@ impl OnlineGraph {
     }
 
     /// Room types: explicit room detections win (summed score per type, confidence its share);
-    /// otherwise the reasoner's answer for the room's object labels, asked again only when
-    /// those labels change. Returns whether any label changed.
-    fn refresh_room_labels(&mut self, reasoner: &dyn Reasoner) -> bool {
+    /// otherwise the reasoner's answer for the room's object labels. A room whose labels
+    /// changed since its last settled answer gets a [`RoomQuestion`]; until it is answered the
+    /// room keeps its previous answer. Returns whether any label changed.
+    fn refresh_room_labels(&mut self) -> bool {
         let Some(map) = &self.rooms else {
             return false;
         };
@@ -771,7 +817,7 @@ impl OnlineGraph {
             }
         }
         let mut labels: BTreeMap<u32, RoomLabel> = BTreeMap::new();
-        let mut asked = 0;
+        let mut questions: BTreeMap<u32, RoomQuestion> = BTreeMap::new();
         for r in map.rooms() {
             let mut content: Vec<String> = self
                 .objects_in_room(r.id)
@@ -783,23 +829,31 @@ impl OnlineGraph {
             content.iter().for_each(|l| h.field(l));
             let sig = h.finish();
             let previous = self.room_labels.get(&r.id);
-            let (reasoner_answer, settled) = match previous {
-                Some(p) if p.asked_for == Some(sig) => (p.reasoner_answer.clone(), true),
-                _ if content.is_empty() => (None, true),
+            let reasoner_answer = match previous {
+                Some(p) if p.asked_for == Some(sig) => p.reasoner_answer.clone(),
+                _ if content.is_empty() => None,
                 _ => {
-                    asked += 1;
-                    let judged = reasoner.room_type_judged(&content);
-                    (judged.value, judged.settled)
+                    questions.insert(
+                        r.id,
+                        RoomQuestion {
+                            room_id: r.id,
+                            signature: sig,
+                            labels: content.clone(),
+                        },
+                    );
+                    previous.and_then(|p| p.reasoner_answer.clone())
                 }
             };
-            // A provisional answer is asked for again on the next refresh.
-            let asked_for = (!content.is_empty() && settled).then_some(sig);
+            let asked_for = previous
+                .and_then(|p| p.asked_for)
+                .filter(|&a| a == sig && !content.is_empty());
             let voted = tallies.get(&r.id).and_then(|t| {
                 let total: f32 = t.values().sum();
                 t.iter()
                     .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(a.0)))
                     .map(|(label, w)| (label.clone(), if total > 0.0 { w / total } else { 0.0 }))
             });
+            let is_voted = voted.is_some();
             let (label, confidence) = voted
                 .or_else(|| reasoner_answer.clone())
                 .unwrap_or_else(|| (UNTYPED_ROOM.to_string(), 0.0));
@@ -810,11 +864,24 @@ impl OnlineGraph {
                     confidence: confidence.clamp(0.0, 1.0),
                     asked_for,
                     reasoner_answer,
-                    settled,
+                    voted: is_voted,
                 },
             );
         }
-        self.room_type_requests += asked;
+        // A question already handed out for the same content stays handed out.
+        let taken: BTreeSet<u32> = questions
+            .iter()
+            .filter(|(id, q)| {
+                self.room_questions_taken.contains(id)
+                    && self
+                        .room_questions
+                        .get(id)
+                        .is_some_and(|old| old.signature == q.signature)
+            })
+            .map(|(id, _)| *id)
+            .collect();
+        self.room_questions = questions;
+        self.room_questions_taken = taken;
         let shown = |m: &BTreeMap<u32, RoomLabel>| -> Vec<(u32, String, u32)> {
             m.iter()
                 .map(|(id, l)| (*id, l.label.clone(), (l.confidence * 1000.0) as u32))

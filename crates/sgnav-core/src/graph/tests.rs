@@ -3,7 +3,6 @@
 
 use std::sync::Mutex;
 
-use super::bench_support::{SceneBox, bench_scene, detections_from_hits, frame, render_boxes};
 use super::rooms::tests::two_rooms;
 use super::*;
 use crate::geom::{Intrinsics, Pose};
@@ -11,6 +10,38 @@ use crate::mapping::bench_support::{CAMERA_HEIGHT_M, ROOM_HFOV_RAD};
 use crate::mapping::{GridSpec, OccupancyGrid};
 use crate::perception::{LiftParams, lift_detection};
 use crate::reasoning::{EmbeddedReasoner, Reasoner};
+use crate::scenes::{SceneBox, bench_scene, detections_from_hits, frame, render_boxes};
+
+/// One update followed by answering its room-type questions: the graph's update as seen by
+/// a caller that answers them at once.
+fn update_with(
+    g: &mut OnlineGraph,
+    frame: &crate::perception::Frame,
+    camera: &Intrinsics,
+    grid: &OccupancyGrid,
+    step: u64,
+    reasoner: &dyn Reasoner,
+) -> UpdateReport {
+    let report = g.update(frame, camera, grid, step);
+    for q in g.take_room_questions() {
+        let judged = reasoner.room_type_judged(&q.labels);
+        g.apply_room_answer(&q, judged.value, judged.settled);
+    }
+    report
+}
+
+/// Answers the queued relation batches; returns how many.
+fn resolve_relations(g: &mut OnlineGraph, reasoner: &dyn Reasoner) -> usize {
+    g.set_relation_provenance(reasoner.provenance());
+    let mut done = 0;
+    for b in g.take_pending_relation_requests() {
+        let answers = reasoner.relations_judged(&b.request.pairs).value;
+        if g.apply_relations(b.id, answers).is_ok() {
+            done += 1;
+        }
+    }
+    done
+}
 
 fn camera() -> Intrinsics {
     Intrinsics::from_hfov(640, 480, ROOM_HFOV_RAD)
@@ -39,10 +70,11 @@ fn view(seq: u64, pose: Pose, boxes: &[SceneBox]) -> crate::perception::Frame {
 }
 
 fn run(graph: &mut OnlineGraph, frames: &[crate::perception::Frame], grid: &OccupancyGrid) {
+    let graph = &mut *graph;
     let r = embedded();
     for (i, f) in frames.iter().enumerate() {
-        graph.update(f, &camera(), grid, i as u64, &r);
-        graph.resolve_pending(&r);
+        update_with(graph, f, &camera(), grid, i as u64, &r);
+        resolve_relations(graph, &r);
     }
 }
 
@@ -227,8 +259,8 @@ fn table_graph(reasoner: &dyn Reasoner) -> OnlineGraph {
     let (_, frames) = table_scene();
     let mut g = OnlineGraph::new(GraphConfig::default()).unwrap();
     for (i, f) in frames.iter().enumerate() {
-        g.update(f, &camera(), &empty_grid(), i as u64, reasoner);
-        g.resolve_pending(reasoner);
+        update_with(&mut g, f, &camera(), &empty_grid(), i as u64, reasoner);
+        resolve_relations(&mut g, reasoner);
     }
     g
 }
@@ -312,7 +344,7 @@ fn three_new_objects_with_five_old_make_one_batch_of_18() {
     g.seed_objects(&new, 2);
     let counting = Fixed::new(Some("next to"));
     assert_eq!(g.stats().pending_batches, 1);
-    assert_eq!(g.resolve_pending(&counting), 1);
+    assert_eq!(resolve_relations(&mut g, &counting), 1);
     // 3 * (3 + 5) = 24 ordered pairs, less 3 self-pairs and 3 mirrored new-new duplicates.
     assert_eq!(counting.calls(), 1);
     let stats = g.stats();
@@ -327,7 +359,7 @@ fn three_new_objects_with_five_old_make_one_batch_of_18() {
     };
     let mut g = OnlineGraph::new(cfg).unwrap();
     g.seed_objects(&old, 1);
-    g.resolve_pending(&counting);
+    resolve_relations(&mut g, &counting);
     g.seed_objects(&new, 2);
     let batches = g.take_pending_relation_requests();
     assert_eq!(
@@ -344,8 +376,8 @@ fn answers_land_later_and_bad_ids_are_refused() {
     let (_, frames) = table_scene();
     let r = embedded();
     let mut g = OnlineGraph::new(GraphConfig::default()).unwrap();
-    g.update(&frames[0], &camera(), &empty_grid(), 0, &r);
-    let report = g.update(&frames[1], &camera(), &empty_grid(), 1, &r);
+    update_with(&mut g, &frames[0], &camera(), &empty_grid(), 0, &r);
+    let report = update_with(&mut g, &frames[1], &camera(), &empty_grid(), 1, &r);
     assert_eq!((report.confirmed, report.pending_batches), (2, 1));
     let batches = g.take_pending_relation_requests();
     let v = g.version();
@@ -386,7 +418,7 @@ fn subgraph_signatures_are_stable_and_track_edges() {
             ],
             1,
         );
-        g.resolve_pending(&embedded());
+        resolve_relations(&mut g, &embedded());
         (g, ids)
     };
     let (mut g, ids) = build();
@@ -434,12 +466,19 @@ fn rooms_affiliations_and_room_types() {
         .collect();
     g.seed_objects(&seeded, 0);
     let r = embedded();
-    g.resolve_pending(&r);
+    resolve_relations(&mut g, &r);
     // A frame with no detections still brings in the map.
     let k = camera();
     let pose = Pose::horizontal([-2.0, 0.0, CAMERA_HEIGHT_M], std::f32::consts::PI);
     let (depth, _) = render_boxes(&k, &pose, &[]);
-    let report = g.update(&frame(1, &k, pose, depth.clone(), vec![]), &k, &grid, 1, &r);
+    let report = update_with(
+        &mut g,
+        &frame(1, &k, pose, depth.clone(), vec![]),
+        &k,
+        &grid,
+        1,
+        &r,
+    );
     assert!(report.rooms_recomputed);
     assert!(report.rooms_duration.is_some());
     let rooms = g.rooms();
@@ -455,7 +494,7 @@ fn rooms_affiliations_and_room_types() {
     let wall = SceneBox::new("Kitchen", [-4.0, -2.0, 0.0], [-3.95, 2.0, 2.5]);
     let (depth, hits) = render_boxes(&k, &pose, std::slice::from_ref(&wall));
     let dets = detections_from_hits(&k, std::slice::from_ref(&wall), &hits, 50, 0.9);
-    let report = g.update(&frame(2, &k, pose, depth, dets), &k, &grid, 2, &r);
+    let report = update_with(&mut g, &frame(2, &k, pose, depth, dets), &k, &grid, 2, &r);
     assert_eq!(report.room_detections, 1);
     let left = g
         .rooms()
@@ -499,11 +538,11 @@ fn related_objects_form_a_group_with_room_and_membership_edges() {
         .collect();
     g.seed_objects(&seeded, 0);
     let r = embedded();
-    g.resolve_pending(&r);
+    resolve_relations(&mut g, &r);
     let k = camera();
     let pose = Pose::horizontal([2.0, 0.0, CAMERA_HEIGHT_M], 0.0);
     let (depth, _) = render_boxes(&k, &pose, &[]);
-    g.update(&frame(1, &k, pose, depth, vec![]), &k, &grid, 1, &r);
+    update_with(&mut g, &frame(1, &k, pose, depth, vec![]), &k, &grid, 1, &r);
     let snap = g.snapshot("s");
     let group = snap
         .nodes
@@ -544,8 +583,8 @@ fn identical_inputs_give_identical_snapshots_and_versions_only_grow() {
         let mut versions = vec![g.version()];
         let r = embedded();
         for (i, f) in frames.iter().enumerate() {
-            g.update(f, &camera(), &empty_grid(), i as u64, &r);
-            g.resolve_pending(&r);
+            update_with(&mut g, f, &camera(), &empty_grid(), i as u64, &r);
+            resolve_relations(&mut g, &r);
             versions.push(g.version());
         }
         (g.snapshot("s"), versions)
@@ -568,7 +607,14 @@ fn bench_scene_builds_a_200_object_graph() {
     assert_eq!(stats.rooms, 18);
     assert_eq!(stats.pairs_asked, 200 * 199 / 2);
     let mut g = scene.graph.clone();
-    let report = g.update(&scene.frame, &scene.camera, &scene.grid, 5, &scene.reasoner);
+    let report = update_with(
+        &mut g,
+        &scene.frame,
+        &scene.camera,
+        &scene.grid,
+        5,
+        &scene.reasoner,
+    );
     assert_eq!(
         (report.lifted, report.matched, report.new_objects),
         (10, 10, 0)
@@ -584,8 +630,8 @@ fn rooms_are_recomputed_only_when_the_explored_area_grows() {
     let (depth, _) = render_boxes(&k, &pose, &[]);
     let mut g = OnlineGraph::new(GraphConfig::default()).unwrap();
     let f = frame(1, &k, pose, depth, vec![]);
-    assert!(g.update(&f, &k, &grid, 1, &r).rooms_recomputed);
-    assert!(!g.update(&f, &k, &grid, 2, &r).rooms_recomputed);
+    assert!(update_with(&mut g, &f, &k, &grid, 1, &r).rooms_recomputed);
+    assert!(!update_with(&mut g, &f, &k, &grid, 2, &r).rooms_recomputed);
     // 1 m² more floor is under the 2 m² threshold; 3 m² is over it.
     let grow = |grid: &mut OccupancyGrid, x0: f32, width_m: f32| {
         for iy in 0..800 {
@@ -598,8 +644,8 @@ fn rooms_are_recomputed_only_when_the_explored_area_grows() {
         }
     };
     grow(&mut grid, 4.2, 1.0);
-    assert!(!g.update(&f, &k, &grid, 3, &r).rooms_recomputed);
+    assert!(!update_with(&mut g, &f, &k, &grid, 3, &r).rooms_recomputed);
     grow(&mut grid, 5.2, 3.0);
-    let report = g.update(&f, &k, &grid, 4, &r);
+    let report = update_with(&mut g, &f, &k, &grid, 4, &r);
     assert!(report.rooms_recomputed && report.rooms_duration.is_some());
 }

@@ -129,6 +129,8 @@ pub struct Navigator {
     approach: Option<(u32, f32, u32)>,
     /// Relation batches whose answers are not all in yet.
     waiting_batches: Vec<crate::graph::RelationBatch>,
+    /// Room-type questions whose answer is provisional so far.
+    waiting_rooms: Vec<crate::graph::RoomQuestion>,
     uncached_protocol_requests: u64,
     /// The frame being decided registered new objects (the paper sends an edge prompt).
     new_objects_this_frame: bool,
@@ -193,6 +195,7 @@ impl Navigator {
             verify: None,
             approach: None,
             waiting_batches: Vec::new(),
+            waiting_rooms: Vec::new(),
             uncached_protocol_requests: 0,
             new_objects_this_frame: false,
             reperceived_this_frame: false,
@@ -286,9 +289,21 @@ impl Navigator {
             }
         }
         self.waiting_batches = still_waiting;
-        if self.graph.has_unsettled_rooms() {
-            self.graph.retry_room_labels(reasoner.as_ref());
+        let fresh_rooms = self.graph.take_room_questions();
+        self.waiting_rooms.extend(fresh_rooms);
+        let mut rooms_waiting = Vec::new();
+        for q in std::mem::take(&mut self.waiting_rooms) {
+            if !self.graph.room_question_open(&q) {
+                continue;
+            }
+            let judged = reasoner.room_type_judged(&q.labels);
+            self.graph
+                .apply_room_answer(&q, judged.value, judged.settled);
+            if !judged.settled {
+                rooms_waiting.push(q);
+            }
         }
+        self.waiting_rooms = rooms_waiting;
         self.refresh_candidates();
         if self.uses_scene_graph()
             && (self.scores_version != Some(self.graph.version()) || self.cot.has_provisional())
@@ -410,9 +425,7 @@ impl Navigator {
         let Some(grid) = self.grid.as_ref() else {
             return;
         };
-        let reasoner = self.reasoner.as_ref();
-        self.graph
-            .update(frame, &self.p.camera, grid, self.step, reasoner);
+        self.graph.update(frame, &self.p.camera, grid, self.step);
     }
 
     /// Goal-labelled objects this frame, from the graph.

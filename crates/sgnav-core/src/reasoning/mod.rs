@@ -10,7 +10,7 @@ mod knowledge;
 
 pub mod sgnav;
 
-use crate::graph::Subgraph;
+use crate::graph::{OnlineGraph, Subgraph};
 pub use embedded::EmbeddedReasoner;
 pub use knowledge::Knowledge;
 
@@ -19,13 +19,6 @@ pub use knowledge::Knowledge;
 pub enum ReasoningError {
     #[error("invalid knowledge: {0}")]
     Knowledge(String),
-}
-
-/// One batched edge prompt: "predict the most likely relationships between these pairs of
-/// objects". Answers come back in the same order, `None` where there is no relation.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct RelationRequest {
-    pub pairs: Vec<(String, String)>,
 }
 
 /// Commonsense questions the scene graph and the planner ask. Implementations must be cheap
@@ -108,4 +101,24 @@ pub struct CotAnswer {
     pub distance_m: f32,
     /// The steps' reasoning, for explanations.
     pub reason: String,
+}
+
+/// Answers every question the graph has queued, relation batches and room types, with
+/// `reasoner` and applies the answers: the whole loop for a reasoner that answers at once
+/// (the embedded one). Returns the number of questions answered.
+pub fn answer_graph_questions(graph: &mut OnlineGraph, reasoner: &dyn Reasoner) -> usize {
+    graph.set_relation_provenance(reasoner.provenance());
+    let mut done = 0;
+    for b in graph.take_pending_relation_requests() {
+        let answers = reasoner.relations_judged(&b.request.pairs).value;
+        if graph.apply_relations(b.id, answers).is_ok() {
+            done += 1;
+        }
+    }
+    for q in graph.take_room_questions() {
+        let judged = reasoner.room_type_judged(&q.labels);
+        graph.apply_room_answer(&q, judged.value, judged.settled);
+        done += 1;
+    }
+    done
 }

@@ -1,5 +1,7 @@
 //! Deterministic synthetic scenes shared by the graph's tests and the project's benchmark, so
-//! `sgnav bench` times `OnlineGraph::update` on scenes the tests check for correctness.
+//! `sgnav bench` times `OnlineGraph::update` on scenes the tests check for correctness. It
+//! sits above the graph and the reasoner (the bench graph's questions are answered by the
+//! embedded reasoner), and nothing in the core depends on it.
 //!
 //! Depth is rendered exactly, the same way as [`crate::mapping::bench_support::room_depth`]:
 //! each pixel ray is intersected with the floor plane and with every box (slab method), and
@@ -9,12 +11,12 @@ use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{GraphConfig, GraphError, OnlineGraph};
 use crate::geom::{Intrinsics, Pose};
+use crate::graph::{GraphConfig, GraphError, OnlineGraph, UpdateReport};
 use crate::mapping::bench_support::{CAMERA_HEIGHT_M, ROOM_HFOV_RAD};
 use crate::mapping::{Cell, GridSpec, OccupancyGrid};
 use crate::perception::{DepthImage, Detection, Frame, Mask};
-use crate::reasoning::EmbeddedReasoner;
+use crate::reasoning::{EmbeddedReasoner, answer_graph_questions};
 
 /// An object's box in the synthetic world, metres.
 #[derive(Debug, Clone, PartialEq)]
@@ -317,29 +319,6 @@ fn wall_at(a: f32, b: f32, extent_m: f32) -> bool {
     outer || along.abs() > DOOR_HALF_M
 }
 
-/// Segments `grid` once with the default room config, `boxes` as the known furniture,
-/// returning the number of rooms and the time it took: room segmentation alone, for the
-/// benchmark.
-pub fn time_room_segmentation(
-    grid: &OccupancyGrid,
-    boxes: &[SceneBox],
-) -> (usize, std::time::Duration) {
-    let furniture: Vec<([f32; 2], [f32; 2])> = boxes
-        .iter()
-        .map(|b| ([b.min[0], b.min[1]], [b.max[0], b.max[1]]))
-        .collect();
-    let t = std::time::Instant::now();
-    let mut next = 1;
-    let map = super::rooms::segment_rooms(
-        grid,
-        &super::RoomConfig::default(),
-        &furniture,
-        None,
-        &mut next,
-    );
-    (map.rooms().len(), t.elapsed())
-}
-
 /// Everything one timed `update` needs.
 pub struct BenchScene {
     pub graph: OnlineGraph,
@@ -349,16 +328,17 @@ pub struct BenchScene {
     pub reasoner: EmbeddedReasoner,
     pub boxes: Vec<SceneBox>,
     /// Report of the untimed first update, which segmented the rooms.
-    pub warm_report: super::UpdateReport,
+    pub warm_report: UpdateReport,
 }
 
 impl BenchScene {
     /// One timed step: the bench frame again, as frame `i` (a new frame id, so it counts as
     /// a new observation of the objects it shows).
-    pub fn step(&mut self, i: u64) -> super::UpdateReport {
+    pub fn step(&mut self, i: u64) -> UpdateReport {
         self.frame.seq = i;
-        self.graph
-            .update(&self.frame, &self.camera, &self.grid, i, &self.reasoner)
+        let report = self.graph.update(&self.frame, &self.camera, &self.grid, i);
+        answer_graph_questions(&mut self.graph, &self.reasoner);
+        report
     }
 }
 
@@ -376,7 +356,7 @@ pub fn bench_scene(objects: usize, detections: usize) -> Result<BenchScene, Grap
         .map(|b| (b.label.clone(), b.surface_points(0.02)))
         .collect();
     graph.seed_objects(&seeded, 0);
-    graph.resolve_pending(&reasoner);
+    answer_graph_questions(&mut graph, &reasoner);
     let camera = Intrinsics::from_hfov(640, 480, ROOM_HFOV_RAD);
     // The middle of the first room's west wall, looking east across its furniture.
     let pose = Pose::horizontal([0.2, ROOM_SIDE_M / 2.0, CAMERA_HEIGHT_M], 0.0);
@@ -386,7 +366,8 @@ pub fn bench_scene(objects: usize, detections: usize) -> Result<BenchScene, Grap
     // A first update segments the rooms and re-judges every answered pair; the timed
     // updates after it see the steady state.
     let warm = frame(0, &camera, pose, depth.clone(), Vec::new());
-    let warm_report = graph.update(&warm, &camera, &grid, 0, &reasoner);
+    let warm_report = graph.update(&warm, &camera, &grid, 0);
+    answer_graph_questions(&mut graph, &reasoner);
     let frame = frame(1, &camera, pose, depth, dets);
     Ok(BenchScene {
         graph,
