@@ -12,56 +12,12 @@ use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{
     self, ImageData, Limits, RawDetection, RawFrame, RawImage, encode_rle,
 };
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicIsize, Ordering};
 use std::time::{Duration, Instant};
 
-/// Counts live heap bytes so the bench can report what one session really holds.
-pub struct CountingAlloc;
-
-static LIVE_BYTES: AtomicIsize = AtomicIsize::new(0);
-
-// SAFETY: forwards to the system allocator unchanged; only adds bookkeeping.
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        // SAFETY: same contract as System::alloc.
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            LIVE_BYTES.fetch_add(layout.size() as isize, Ordering::Relaxed);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as System::dealloc.
-        unsafe { System.dealloc(ptr, layout) };
-        LIVE_BYTES.fetch_sub(layout.size() as isize, Ordering::Relaxed);
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        // SAFETY: same contract as System::alloc_zeroed.
-        let p = unsafe { System.alloc_zeroed(layout) };
-        if !p.is_null() {
-            LIVE_BYTES.fetch_add(layout.size() as isize, Ordering::Relaxed);
-        }
-        p
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        // SAFETY: same contract as System::realloc.
-        let p = unsafe { System.realloc(ptr, layout, new_size) };
-        if !p.is_null() {
-            LIVE_BYTES.fetch_add(
-                new_size as isize - layout.size() as isize,
-                Ordering::Relaxed,
-            );
-        }
-        p
-    }
-}
-
-/// Live heap bytes, when the binary installed [`CountingAlloc`] (zero otherwise).
-pub fn live_bytes() -> isize {
-    LIVE_BYTES.load(Ordering::Relaxed)
-}
+/// Reads the live heap in bytes; only the `sgnav-bench` binary has one (its counting
+/// allocator), so the service binary never carries the bookkeeping.
+pub type HeapProbe = fn() -> isize;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
@@ -231,7 +187,7 @@ fn bench_request() -> CreateSessionRequest {
     }
 }
 
-fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
+fn stage_bench(args: &BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()> {
     let cfg = Config::default();
     let spec = SessionSpec::resolve(&bench_request(), &cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
     let k = spec.intrinsics();
@@ -263,6 +219,7 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
 
     let mut params = spec.nav_params(&cfg);
     params.look_around = false;
+    let live_bytes = || heap.map_or(0, |probe| probe());
     let before = live_bytes();
     let reasoner: Arc<dyn sgnav_core::reasoning::Reasoner> =
         Arc::new(sgnav_core::reasoning::EmbeddedReasoner::builtin()?);
@@ -324,8 +281,10 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
         summarize(big_ms),
     );
     graph_bench(args)?;
-    if live_bytes() == 0 && session_bytes == 0 {
-        println!("session memory: not measured (binary without the counting allocator)");
+    if heap.is_none() {
+        println!(
+            "session memory: not measured here (the service binary has no counting allocator); run `cargo run --release --bin sgnav-bench`"
+        );
     } else {
         println!(
             "session memory after {} frames: {:.2} MiB live heap (target <= 8 MiB)",
@@ -573,7 +532,8 @@ async fn load_bench(args: &BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
+/// Runs the bench; `heap` reads the live heap when the binary counts allocations.
+pub async fn run(args: BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()> {
     if cfg!(debug_assertions) {
         println!(
             "note: debug build; use `cargo run --release -- bench` for representative numbers"
@@ -594,7 +554,7 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
         .await;
     }
     let a = args.clone();
-    tokio::task::spawn_blocking(move || stage_bench(&a)).await??;
+    tokio::task::spawn_blocking(move || stage_bench(&a, heap)).await??;
     if !args.skip_load {
         load_bench(&args).await?;
     }

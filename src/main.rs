@@ -6,9 +6,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 
-#[global_allocator]
-static ALLOC: sgnav::bench::CountingAlloc = sgnav::bench::CountingAlloc;
-
 #[derive(Parser)]
 #[command(
     name = "sgnav",
@@ -33,7 +30,8 @@ enum Command {
     },
     /// Play the robot: ObjectNav episodes in simulated houses through the public API.
     Sim(Box<sgnav_sim::runner::SimArgs>),
-    /// Measure per-frame stage times, session memory and throughput under load.
+    /// Measure per-frame stage times and throughput under load (`sgnav-bench` adds the
+    /// session heap).
     Bench(sgnav::bench::BenchArgs),
 }
 
@@ -67,7 +65,7 @@ fn main() -> ExitCode {
                 tracing::info!(%addr, "sgnav listening (HTTP and gRPC)");
                 sgnav::api::serve(Arc::new(cfg), listener, sgnav::api::shutdown_signal()).await
             }
-            Command::Bench(args) => sgnav::bench::run(args).await,
+            Command::Bench(args) => sgnav::bench::run(args, None).await,
             Command::Sim(args) => {
                 sgnav_sim::runner::run(*args, Some(sgnav::sim_launch::launcher())).await
             }

@@ -2,6 +2,9 @@
 //! Retry-After, a panicking session fails alone, idle sessions close, SSE streams
 //! decisions, and a graceful shutdown finishes in-flight frames.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Robot, Room};

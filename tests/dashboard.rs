@@ -9,6 +9,9 @@
 //! script checks the page, says `DELETE`, the test deletes the session and answers
 //! `DELETED`, and the script checks the closed banner. Screenshots land in `target/dashboard-screenshots/`.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Robot, Room};

@@ -2,6 +2,9 @@
 //! port as HTTP): unary calls, the bidirectional Navigate stream, error codes, health and
 //! reflection.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Robot, Room};

@@ -1,6 +1,9 @@
 //! Bad input over real HTTP: each gets its documented status and problem type, and the
 //! server keeps serving another live session throughout.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Robot, Room};

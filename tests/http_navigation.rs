@@ -1,6 +1,9 @@
 //! Drives sessions over real HTTP against the real server with synthetic posed depth
 //! frames of a simple room: exploration until done, and a goal found and stopped at.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Robot, Room};

@@ -4,6 +4,9 @@
 //! decisions use LLM answers, several sessions sharing the endpoint, and the LLM server
 //! killed mid-episode.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Box3, Robot, Room};

@@ -3,6 +3,9 @@
 //! real server produces rarely and on no schedule): 429 with `Retry-After`, 500s, invalid
 //! JSON. The happy path against a real model is in `tests/llm.rs`.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};

@@ -1,6 +1,9 @@
 //! Spec drift: every HTTP route in code is in openapi.yaml and vice versa, and real
 //! responses carry every field the spec marks required.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Robot, Room};

@@ -3,6 +3,9 @@
 //! Needs the ProcTHOR metadata that `scripts/fetch_scenes.sh` downloads (the test command
 //! runs it first).
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -85,9 +85,9 @@ fn non_finite_as_null(bytes: &[u8]) -> Option<Vec<u8>> {
     let mut in_string = false;
     let mut escaped = false;
     let mut replaced = false;
-    let mut i = 0;
-    while i < bytes.len() {
-        let b = bytes[i];
+    let mut rest = bytes;
+    while let [b, tail @ ..] = rest {
+        let b = *b;
         if in_string {
             out.push(b);
             if escaped {
@@ -97,30 +97,23 @@ fn non_finite_as_null(bytes: &[u8]) -> Option<Vec<u8>> {
             } else if b == b'"' {
                 in_string = false;
             }
-            i += 1;
+            rest = tail;
             continue;
         }
-        let rest = &bytes[i..];
-        let token_len = if rest.starts_with(b"NaN") {
-            3
-        } else if rest.starts_with(b"Infinity") {
-            8
-        } else if rest.starts_with(b"-Infinity") {
-            9
-        } else {
-            0
-        };
-        if token_len > 0 {
+        let token = [&b"NaN"[..], b"Infinity", b"-Infinity"]
+            .into_iter()
+            .find(|t| rest.starts_with(t));
+        if let Some(t) = token {
             out.extend_from_slice(b"null");
             replaced = true;
-            i += token_len;
+            rest = rest.get(t.len()..).unwrap_or_default();
             continue;
         }
         if b == b'"' {
             in_string = true;
         }
         out.push(b);
-        i += 1;
+        rest = tail;
     }
     replaced.then_some(out)
 }

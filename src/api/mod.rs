@@ -1,6 +1,9 @@
 //! HTTP (axum) and gRPC (tonic) on one port. Handlers are stateless; they route to the
 //! session registry.
 
+// Input flows through here: index only with checks.
+#![deny(clippy::indexing_slicing)]
+
 mod dashboard;
 pub mod dto;
 pub mod error;

@@ -260,6 +260,9 @@ impl Actor {
         let nav = &mut self.nav;
         let ingested = catch_unwind(AssertUnwindSafe(|| {
             if inject {
+                // The fault-injection hook (off unless `session.fault_injection`): the only
+                // way tests can prove a panicking session leaves the others alone.
+                #[allow(clippy::panic)]
                 std::panic::panic_any("fault injection: actor panic requested by the frame");
             }
             nav.ingest(&frame)

@@ -7,6 +7,9 @@
 //! - gRPC: every type that has a message survives wire → proto → wire unchanged, so no
 //!   field is dropped or confused by the conversion.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use serde_json::{Value, json};
 use sgnav_client::convert::*;
 use sgnav_client::wire::*;

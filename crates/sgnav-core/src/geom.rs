@@ -98,6 +98,19 @@ impl Pose {
     }
 }
 
+/// Position and heading on the floor plane (metres, radians counter-clockwise from +x).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanarPose {
+    pub xy_m: [f32; 2],
+    pub yaw_rad: f32,
+}
+
+/// Planar Euclidean distance.
+#[inline]
+pub fn distance_m(a: [f32; 2], b: [f32; 2]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
 /// Wraps an angle to (-pi, pi].
 pub fn wrap_angle_rad(a: f32) -> f32 {
     let mut x = a % std::f32::consts::TAU;

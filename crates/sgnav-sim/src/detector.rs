@@ -51,6 +51,7 @@ use super::scene::{House, SceneError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use sgnav_client::codec::fnv1a64;
 use std::collections::BTreeMap;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -382,7 +383,7 @@ impl NoisyDetector {
             return ids.clone();
         }
         let cfg = &self.config;
-        let goal_hash = fnv1a(goal);
+        let goal_hash = fnv1a64(goal.as_bytes());
         let mut ids: Vec<u32> = Vec::new();
         if let Some(categories) = cfg.lookalikes.get(goal)
             && unit(mix(self.seed ^ goal_hash, LOOKALIKE_EPISODE_SALT)) < cfg.lookalike_episode_prob
@@ -531,7 +532,7 @@ impl NoisyDetector {
         );
         if u_event < cfg.false_positive_rate && !lure_candidates.is_empty() {
             let chosen = if u_sticky < cfg.sticky_prob {
-                let goal_hash = fnv1a(goal_category);
+                let goal_hash = fnv1a64(goal_category.as_bytes());
                 lure_candidates.iter().copied().max_by_key(|&id| {
                     (mix(self.seed ^ goal_hash, id as u64), std::cmp::Reverse(id))
                 })
@@ -671,13 +672,6 @@ fn mix(a: u64, b: u64) -> u64 {
 /// A uniform draw in [0, 1) from a hash.
 fn unit(h: u64) -> f64 {
     (h >> 11) as f64 / (1u64 << 53) as f64
-}
-
-/// Stable across platforms and Rust versions, unlike `DefaultHasher`.
-fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3)
-    })
 }
 
 /// Multiplicative Gaussian depth noise, `d * (1 + sigma * N(0, 1))`, as stereo and ToF error

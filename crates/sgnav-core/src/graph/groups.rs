@@ -14,6 +14,7 @@ use super::config::GroupConfig;
 use super::edges::EdgeStore;
 use super::geometry::Aabb;
 use super::objects::ObjectStore;
+use super::union_find::DisjointSets;
 use super::vocab::Vocabulary;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -38,14 +39,14 @@ pub(crate) fn group_members(
 ) -> Vec<Vec<u32>> {
     let ids: Vec<u32> = objects.confirmed().map(|t| t.id).collect();
     let index: BTreeMap<u32, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
-    let mut parent: Vec<usize> = (0..ids.len()).collect();
+    let mut sets = DisjointSets::new(ids.len());
     let related = |a: u32, b: u32| match (objects.get(a), objects.get(b)) {
         (Some(x), Some(y)) => vocab.related(&x.label, &y.label),
         _ => false,
     };
     let mut link = |a: u32, b: u32| {
         if let (Some(&i), Some(&j)) = (index.get(&a), index.get(&b)) {
-            union(&mut parent, i, j);
+            sets.union(i, j);
         }
     };
     for e in edges.edges() {
@@ -83,7 +84,7 @@ pub(crate) fn group_members(
     }
     let mut by_root: BTreeMap<usize, Vec<u32>> = BTreeMap::new();
     for (i, &id) in ids.iter().enumerate() {
-        by_root.entry(find(&mut parent, i)).or_default().push(id);
+        by_root.entry(sets.find(i)).or_default().push(id);
     }
     let mut groups: Vec<Vec<u32>> = by_root.into_values().filter(|m| m.len() >= 2).collect();
     for g in &mut groups {
@@ -157,28 +158,6 @@ fn group_label(members: &[u32], label_of: &impl Fn(u32) -> Option<String>) -> St
         .map(|(l, _)| l)
         .collect::<Vec<_>>()
         .join(" + ")
-}
-
-fn find(parent: &mut [usize], mut i: usize) -> usize {
-    while let Some(&p) = parent.get(i) {
-        if p == i {
-            break;
-        }
-        let grand = parent.get(p).copied().unwrap_or(p);
-        if let Some(slot) = parent.get_mut(i) {
-            *slot = grand;
-        }
-        i = p;
-    }
-    i
-}
-
-fn union(parent: &mut [usize], a: usize, b: usize) {
-    let (ra, rb) = (find(parent, a), find(parent, b));
-    let (lo, hi) = (ra.min(rb), ra.max(rb));
-    if let Some(slot) = parent.get_mut(hi) {
-        *slot = lo;
-    }
 }
 
 #[cfg(test)]

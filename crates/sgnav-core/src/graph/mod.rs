@@ -16,12 +16,12 @@ mod groups;
 mod objects;
 mod rooms;
 mod scene_graph;
-mod signature;
 mod spatial;
 mod subgraph;
 #[cfg(test)]
 mod tests;
 pub mod types;
+mod union_find;
 mod vocab;
 mod voxel;
 
@@ -30,7 +30,6 @@ pub use edges::{AppliedRelations, RelationBatch, RelationRequest};
 pub use objects::ObjectView;
 pub use rooms::RoomRegion;
 pub use scene_graph::{GraphStats, OnlineGraph, RoomQuestion, RoomView, UpdateReport};
-pub use signature::{Fnv1a, fnv1a64};
 pub use subgraph::{Subgraph, subgraphs_of};
 pub use types::{
     BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,

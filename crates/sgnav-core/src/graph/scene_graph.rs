@@ -16,7 +16,6 @@ use super::edges::{AppliedRelations, Context, EdgeStore, RelationBatch, candidat
 use super::groups::{self, Group, assign_ids, group_members};
 use super::objects::{self, ObjectStore, ObjectTrack, ObjectView, Observation};
 use super::rooms::{RoomMap, RoomRegion, segment_rooms};
-use super::signature::Fnv1a;
 use super::subgraph::{Subgraph, subgraphs_of};
 use super::types::{
     BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,
@@ -25,6 +24,7 @@ use super::vocab::{LabelKind, Vocabulary};
 use crate::geom::Intrinsics;
 use crate::mapping::OccupancyGrid;
 use crate::perception::{Frame, lift_detection};
+use sgnav_codec::Fnv1a;
 
 /// Lifted points of a room detection kept as votes; a room-type detection spans a whole
 /// view, so a few points say where it looked.

@@ -4,8 +4,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use super::signature::Fnv1a;
 use super::types::{EdgeKind, GraphEdge, GraphNode, NodeKind, SceneGraph};
+use sgnav_codec::Fnv1a;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Subgraph {

@@ -10,7 +10,7 @@ use std::sync::{Arc, OnceLock};
 use serde::Deserialize;
 
 use super::GraphError;
-use crate::vocab::normalize_label;
+use crate::vocab::{Labels, normalize_label};
 
 const BUILTIN_JSON: &str = include_str!("related_categories.json");
 
@@ -20,11 +20,8 @@ struct VocabularyFile {
     #[allow(dead_code)]
     source: String,
     pairs: Vec<(String, String)>,
-    synonyms: BTreeMap<String, String>,
     generalizations: BTreeMap<String, String>,
     confusions: Vec<Vec<String>>,
-    room_types: Vec<String>,
-    room_synonyms: BTreeMap<String, String>,
     ignored_labels: Vec<String>,
 }
 
@@ -41,14 +38,13 @@ pub enum LabelKind {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Vocabulary {
-    synonyms: BTreeMap<String, String>,
+    /// Synonyms and room types, shared with the reasoner.
+    labels: Arc<Labels>,
     generalizations: BTreeMap<String, String>,
     /// Canonical pairs, stored in both orders.
     related: BTreeSet<(String, String)>,
     /// For each canonical label, the indices of the confusion sets that hold it.
     confusion_sets: BTreeMap<String, Vec<usize>>,
-    room_types: BTreeSet<String>,
-    room_synonyms: BTreeMap<String, String>,
     ignored: BTreeSet<String>,
 }
 
@@ -64,33 +60,18 @@ impl Vocabulary {
     pub fn from_json(text: &str) -> Result<Vocabulary, GraphError> {
         let file: VocabularyFile = serde_json::from_str(text)
             .map_err(|e| GraphError::Vocabulary(format!("related categories json: {e}")))?;
-        let norm_map = |m: &BTreeMap<String, String>| -> BTreeMap<String, String> {
-            m.iter()
-                .map(|(k, v)| (normalize_label(k), normalize_label(v)))
-                .collect()
-        };
+        let labels = Labels::builtin().map_err(GraphError::Vocabulary)?;
         let mut vocab = Vocabulary {
-            synonyms: norm_map(&file.synonyms),
+            labels,
             generalizations: BTreeMap::new(),
             related: BTreeSet::new(),
             confusion_sets: BTreeMap::new(),
-            room_types: file.room_types.iter().map(|r| normalize_label(r)).collect(),
-            room_synonyms: norm_map(&file.room_synonyms),
             ignored: file
                 .ignored_labels
                 .iter()
                 .map(|l| normalize_label(l))
                 .collect(),
         };
-        if let Some(t) = vocab
-            .room_synonyms
-            .values()
-            .find(|t| !vocab.room_types.contains(*t))
-        {
-            return Err(GraphError::Vocabulary(format!(
-                "room synonym target {t:?} is not a room type"
-            )));
-        }
         vocab.generalizations = file
             .generalizations
             .iter()
@@ -125,8 +106,8 @@ impl Vocabulary {
     /// any open-vocabulary label still works, it just has no synonyms.
     pub fn canonical(&self, label: &str) -> String {
         let n = normalize_label(label);
-        match self.synonyms.get(&n) {
-            Some(s) => s.clone(),
+        match self.labels.synonym(&n) {
+            Some(s) => s.to_string(),
             None => n,
         }
     }
@@ -136,11 +117,8 @@ impl Vocabulary {
         if n.is_empty() || self.ignored.contains(&n) {
             return LabelKind::Ignored;
         }
-        if self.room_types.contains(&n) {
-            return LabelKind::Room(n);
-        }
-        if let Some(room) = self.room_synonyms.get(&n) {
-            return LabelKind::Room(room.clone());
+        if let Some(room) = self.labels.canonical_room(&n) {
+            return LabelKind::Room(room);
         }
         LabelKind::Object(self.canonical(&n))
     }

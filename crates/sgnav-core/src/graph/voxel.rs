@@ -5,6 +5,7 @@
 //! (x, y) column are adjacent, so a "within one voxel" test is 9 binary searches rather
 //! than 27 probes.
 
+use super::union_find::DisjointSets;
 use nalgebra::Point3;
 
 /// Bits per axis of a packed key: ±2^20 voxels, ±26 km at 2.5 cm, far beyond any map.
@@ -239,7 +240,7 @@ pub(crate) fn largest_cluster(
     cells.sort_unstable();
     let mut unique: Vec<u64> = cells.iter().map(|c| c.0).collect();
     unique.dedup();
-    let mut parent: Vec<usize> = (0..unique.len()).collect();
+    let mut sets = DisjointSets::new(unique.len());
     for (ci, &key) in unique.iter().enumerate() {
         let [x, y, z] = unpack(key);
         for dx in -1..=1 {
@@ -252,7 +253,7 @@ pub(crate) fn largest_cluster(
                         continue;
                     };
                     if let Ok(cj) = unique.binary_search(&nk) {
-                        union(&mut parent, ci, cj);
+                        sets.union(ci, cj);
                     }
                 }
             }
@@ -262,7 +263,7 @@ pub(crate) fn largest_cluster(
     let mut cell_of_point = Vec::with_capacity(cells.len());
     for &(key, pi) in &cells {
         if let Ok(ci) = unique.binary_search(&key) {
-            let root = find(&mut parent, ci);
+            let root = sets.find(ci);
             if let Some(c) = counts.get_mut(root) {
                 *c += 1;
             }
@@ -286,29 +287,6 @@ pub(crate) fn largest_cluster(
     keep.iter()
         .filter_map(|&i| points.get(i).copied())
         .collect()
-}
-
-fn find(parent: &mut [usize], mut i: usize) -> usize {
-    while let Some(&p) = parent.get(i) {
-        if p == i {
-            break;
-        }
-        let grand = parent.get(p).copied().unwrap_or(p);
-        if let Some(slot) = parent.get_mut(i) {
-            *slot = grand;
-        }
-        i = p;
-    }
-    i
-}
-
-fn union(parent: &mut [usize], a: usize, b: usize) {
-    let (ra, rb) = (find(parent, a), find(parent, b));
-    // The smaller index becomes the root so roots are deterministic.
-    let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
-    if let Some(slot) = parent.get_mut(hi) {
-        *slot = lo;
-    }
 }
 
 #[cfg(test)]

@@ -1,11 +1,10 @@
-//! Top-down occupancy mapping and planning: depth frames go in, frontiers, geodesic distance
-//! fields, paths and discrete actions come out.
+//! Top-down occupancy mapping and planning: depth frames go in; frontiers, geodesic distance
+//! fields and paths come out.
 //!
 //! Everything works in grid cells internally and in world metres at the API boundary, so the
 //! caller never has to know the grid's origin.
 
 pub mod bench_support;
-pub mod controller;
 pub mod fmm;
 pub mod frontier;
 pub mod grid;
@@ -14,10 +13,6 @@ mod narrow_band;
 pub mod path;
 mod ray2d;
 
-pub use controller::{
-    Action, ControllerParams, PlanarPose, StuckDetector, StuckParams, StuckReport,
-    look_around_actions, next_action,
-};
 pub use fmm::{BoolMask, DistanceField, FmmWorkspace, TraversableMask};
 pub use frontier::{Frontier, find_frontiers};
 pub use grid::{Cell, CellRect, DEFAULT_INFLATION_RADIUS_M, GridGeometry, GridSpec, OccupancyGrid};

@@ -5,6 +5,9 @@
 //! at fault. Nothing here panics on input. [`lift_detection`] then places a detection in the
 //! world. The encoders exist so the simulator and tests build frames exactly as robots do.
 
+// Input flows through here: index only with checks.
+#![deny(clippy::indexing_slicing)]
+
 mod codec;
 mod depth;
 mod detection;

@@ -11,7 +11,7 @@ use std::sync::{Arc, OnceLock};
 use serde::Deserialize;
 
 use super::ReasoningError;
-use crate::vocab::{canonical_relation, normalize_label};
+use crate::vocab::{Labels, canonical_relation, normalize_label};
 
 const BUILTIN_JSON: &str = include_str!("knowledge.json");
 
@@ -31,9 +31,6 @@ struct KnowledgeFile {
     default_relation: String,
     default_distance_m: f32,
     default_room_prior: f32,
-    room_types: Vec<String>,
-    room_synonyms: BTreeMap<String, String>,
-    synonyms: BTreeMap<String, String>,
     categories: BTreeMap<String, BTreeMap<String, f32>>,
     relations: Vec<(String, String, String)>,
     distances_m: Vec<(String, String, f32)>,
@@ -47,9 +44,8 @@ pub struct Knowledge {
     default_relation: String,
     default_distance_m: f32,
     default_room_prior: f32,
-    room_types: Vec<String>,
-    room_synonyms: BTreeMap<String, String>,
-    synonyms: BTreeMap<String, String>,
+    /// Synonyms and room types, shared with the scene graph.
+    labels: Arc<Labels>,
     /// category → room type → affinity in [0, 1].
     affinity: BTreeMap<String, BTreeMap<String, f32>>,
     /// a → b → "a REL b".
@@ -85,31 +81,14 @@ impl Knowledge {
                 file.default_relation
             ));
         };
-        let synonyms: BTreeMap<String, String> = file
-            .synonyms
-            .iter()
-            .map(|(k, v)| (normalize_label(k), normalize_label(v)))
-            .collect();
-        let room_types: Vec<String> = file.room_types.iter().map(|r| normalize_label(r)).collect();
-        let room_synonyms: BTreeMap<String, String> = file
-            .room_synonyms
-            .iter()
-            .map(|(k, v)| (normalize_label(k), normalize_label(v)))
-            .collect();
-        for target in room_synonyms.values() {
-            if !room_types.contains(target) {
-                return bad(format!("room synonym target {target:?} is not a room type"));
-            }
-        }
+        let labels = Labels::builtin().map_err(ReasoningError::Knowledge)?;
         let mut knowledge = Knowledge {
             source: file.source,
             version: file.version,
             default_relation,
             default_distance_m: file.default_distance_m,
             default_room_prior: file.default_room_prior,
-            room_types,
-            room_synonyms,
-            synonyms,
+            labels,
             affinity: BTreeMap::new(),
             relations: BTreeMap::new(),
             distances_m: BTreeMap::new(),
@@ -170,7 +149,7 @@ impl Knowledge {
     }
 
     pub fn room_types(&self) -> &[String] {
-        &self.room_types
+        self.labels.room_types()
     }
 
     /// Categories with room affinities, in name order.
@@ -182,15 +161,15 @@ impl Knowledge {
     /// known ("chairs" → "chair").
     pub fn canonical(&self, label: &str) -> String {
         let n = normalize_label(label);
-        if let Some(s) = self.synonyms.get(&n) {
-            return s.clone();
+        if let Some(s) = self.labels.synonym(&n) {
+            return s.to_string();
         }
         if self.affinity.contains_key(&n) {
             return n;
         }
         if let Some(singular) = n.strip_suffix('s') {
-            if let Some(s) = self.synonyms.get(singular) {
-                return s.clone();
+            if let Some(s) = self.labels.synonym(singular) {
+                return s.to_string();
             }
             if self.affinity.contains_key(singular) {
                 return singular.to_string();
@@ -201,11 +180,7 @@ impl Knowledge {
 
     /// The room type a name refers to, `None` when it is not a known room type.
     pub fn canonical_room(&self, name: &str) -> Option<String> {
-        let n = normalize_label(name);
-        if self.room_types.contains(&n) {
-            return Some(n);
-        }
-        self.room_synonyms.get(&n).cloned()
+        self.labels.canonical_room(name)
     }
 
     pub fn is_known(&self, canonical: &str) -> bool {
@@ -272,7 +247,7 @@ impl Knowledge {
             return None;
         }
         let mut best: Option<(&String, f32)> = None;
-        for room in &self.room_types {
+        for room in self.labels.room_types() {
             let sum: f32 = known.iter().filter_map(|row| row.get(room)).sum();
             if sum > 0.0 && best.is_none_or(|(_, b)| sum > b) {
                 best = Some((room, sum));

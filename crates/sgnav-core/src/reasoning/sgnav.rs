@@ -7,6 +7,7 @@
 //! asked again.
 
 use super::{CotAnswer, Reasoner};
+use crate::geom::distance_m;
 use crate::graph::{EdgeKind, NodeKind, Provenance, Subgraph};
 use std::collections::BTreeMap;
 
@@ -203,15 +204,11 @@ impl CotCache {
     }
 }
 
-fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
-}
-
 /// P_fro = Σ_j P_sub_j / D_ij for a frontier at `xy`.
 pub fn frontier_score(scores: &[SubgraphScore], xy: [f32; 2]) -> f32 {
     scores
         .iter()
-        .map(|s| s.p_sub / dist(s.center_xy_m, xy).max(MIN_SPATIAL_M))
+        .map(|s| s.p_sub / distance_m(s.center_xy_m, xy).max(MIN_SPATIAL_M))
         .sum()
 }
 
@@ -229,7 +226,7 @@ pub fn context_support(scores: &[SubgraphScore], xy: [f32; 2], candidate_node: &
         .iter()
         .filter(|s| s.center != candidate_node)
         .map(|s| {
-            let w = 1.0 / dist(s.center_xy_m, xy).max(MIN_SPATIAL_M);
+            let w = 1.0 / distance_m(s.center_xy_m, xy).max(MIN_SPATIAL_M);
             (s.p_sub * w, w)
         })
         .fold((0.0, 0.0), |(a, b), (x, w)| (a + x, b + w));
@@ -277,8 +274,8 @@ pub fn summary_paragraph(
 pub fn nearest(scores: &[SubgraphScore], xy: [f32; 2], n: usize) -> Vec<&SubgraphScore> {
     let mut v: Vec<&SubgraphScore> = scores.iter().collect();
     v.sort_by(|a, b| {
-        dist(a.center_xy_m, xy)
-            .total_cmp(&dist(b.center_xy_m, xy))
+        distance_m(a.center_xy_m, xy)
+            .total_cmp(&distance_m(b.center_xy_m, xy))
             .then(a.center.cmp(&b.center))
     });
     v.truncate(n);

@@ -1,5 +1,7 @@
 //! FNV-1a, 64 bit: a content hash that is the same on every run and every machine, unlike
-//! std's randomly seeded hasher, so that reasoning caches keyed by it survive restarts.
+//! std's randomly seeded hasher, so that reasoning caches keyed by it survive restarts, asset
+//! ETags are stable across builds of the same text, and the simulator's seeded choices
+//! repeat. The one FNV of the workspace.
 
 const OFFSET_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
 const PRIME: u64 = 0x0000_0100_0000_01b3;
@@ -18,10 +20,7 @@ impl Default for Fnv1a {
 
 impl Fnv1a {
     pub fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 ^= u64::from(b);
-            self.0 = self.0.wrapping_mul(PRIME);
-        }
+        self.0 = fold(self.0, bytes);
     }
 
     /// One text field, terminated by the separator.
@@ -35,10 +34,18 @@ impl Fnv1a {
     }
 }
 
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h = Fnv1a::default();
-    h.write(bytes);
-    h.finish()
+const fn fold(mut hash: u64, mut bytes: &[u8]) -> u64 {
+    while let [first, rest @ ..] = bytes {
+        hash ^= *first as u64;
+        hash = hash.wrapping_mul(PRIME);
+        bytes = rest;
+    }
+    hash
+}
+
+/// FNV-1a of `bytes`; `const` so that compile-time constants (asset ETags) can use it.
+pub const fn fnv1a64(bytes: &[u8]) -> u64 {
+    fold(OFFSET_BASIS, bytes)
 }
 
 #[cfg(test)]

@@ -1,0 +1,249 @@
+//! Which frontier to explore next, per policy. `fbe` takes the nearest, `random-frontier` a
+//! seeded random one kept until reached (the paper's "w/o SG" baseline), and the scene-graph
+//! policies the highest SG-Nav score P_fro = Σ_j P_sub_j / D_ij. Frontiers nearer than the
+//! minimum distance are used only when nothing else is left, and a chosen frontier is kept
+//! while it still exists and is not reached, so the agent does not dither between two.
+
+use super::planning::Candidate;
+use super::policy::Policy;
+use crate::geom::distance_m;
+use crate::reasoning::sgnav::{SubgraphScore, frontier_score};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Reaching this close to a frontier target counts as arrival.
+pub const TARGET_REACHED_M: f32 = 0.35;
+/// A frontier whose cell or centroid is this close to the kept target is still it.
+const SAME_TARGET_M: f32 = 0.5;
+
+/// The frontier being driven to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierTarget {
+    pub point_m: [f32; 2],
+    pub reason: String,
+}
+
+pub struct FrontierSelector {
+    policy: Policy,
+    min_frontier_distance_m: f32,
+    rng: ChaCha8Rng,
+    target: Option<FrontierTarget>,
+    /// Targets given up (no path, or stuck on the way); frontier cells near them are skipped.
+    blacklist: Vec<[f32; 2]>,
+}
+
+impl FrontierSelector {
+    pub fn new(policy: Policy, seed: u64, min_frontier_distance_m: f32) -> Self {
+        Self {
+            policy,
+            min_frontier_distance_m,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            target: None,
+            blacklist: Vec::new(),
+        }
+    }
+
+    pub fn target(&self) -> Option<&FrontierTarget> {
+        self.target.as_ref()
+    }
+
+    pub fn blacklist(&self) -> &[[f32; 2]] {
+        &self.blacklist
+    }
+
+    /// Gives up the current target (the agent got stuck on the way to it).
+    pub fn give_up_target(&mut self) {
+        if let Some(t) = self.target.take() {
+            self.blacklist.push(t.point_m);
+        }
+    }
+
+    /// Gives up a chosen frontier no path reaches.
+    pub fn blacklist_unreachable(&mut self, point_m: [f32; 2]) {
+        self.blacklist.push(point_m);
+        self.target = None;
+    }
+
+    /// Whether `policy` ranks frontiers by the scene graph (and has scores to do it).
+    pub fn uses_scores(&self, scores: &[SubgraphScore]) -> bool {
+        matches!(self.policy, Policy::Sgnav | Policy::SgnavNoRp) && !scores.is_empty()
+    }
+
+    /// The score a frontier is ranked by: P_fro for the scene-graph policies, 1 / distance
+    /// otherwise.
+    pub fn score(&self, scores: &[SubgraphScore], c: &Candidate) -> f64 {
+        if self.uses_scores(scores) {
+            f64::from(frontier_score(scores, c.cell_m))
+        } else {
+            1.0 / f64::from(c.distance_m.max(0.05))
+        }
+    }
+
+    /// Chooses among reachable `candidates` (non-empty for a choice) and makes it the target;
+    /// `None` when there is none.
+    pub fn choose(
+        &mut self,
+        candidates: &[Candidate],
+        agent_xy_m: [f32; 2],
+        scores: &[SubgraphScore],
+    ) -> Option<(Candidate, String)> {
+        let kept = self.target.as_ref().and_then(|t| {
+            candidates
+                .iter()
+                .filter(|c| {
+                    distance_m(c.cell_m, t.point_m) <= SAME_TARGET_M
+                        || distance_m(c.centroid_m, t.point_m) <= SAME_TARGET_M
+                })
+                .min_by(|a, b| {
+                    distance_m(a.cell_m, t.point_m).total_cmp(&distance_m(b.cell_m, t.point_m))
+                })
+                .filter(|c| distance_m(c.cell_m, agent_xy_m) > TARGET_REACHED_M)
+                .cloned()
+        });
+        let chosen = match kept {
+            Some(c) => c,
+            None => {
+                let far: Vec<&Candidate> = candidates
+                    .iter()
+                    .filter(|c| c.distance_m >= self.min_frontier_distance_m)
+                    .collect();
+                let pool: Vec<&Candidate> = if far.is_empty() {
+                    candidates.iter().collect()
+                } else {
+                    far
+                };
+                let scene_graph = self.uses_scores(scores);
+                let pick = match self.policy {
+                    Policy::RandomFrontier => {
+                        let i = self.rng.gen_range(0..pool.len().max(1));
+                        pool.get(i).copied()
+                    }
+                    // P_fro = Σ P_sub / D; ties (and an empty graph) fall back to distance.
+                    _ if scene_graph => pool.iter().copied().max_by(|a, b| {
+                        frontier_score(scores, a.cell_m)
+                            .total_cmp(&frontier_score(scores, b.cell_m))
+                            .then(b.distance_m.total_cmp(&a.distance_m))
+                    }),
+                    _ => pool
+                        .iter()
+                        .copied()
+                        .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m)),
+                };
+                pick?.clone()
+            }
+        };
+        let reason = self.reason(&chosen, scores);
+        self.target = Some(FrontierTarget {
+            point_m: chosen.cell_m,
+            reason: reason.clone(),
+        });
+        Some((chosen, reason))
+    }
+
+    /// Why this frontier, in a sentence.
+    fn reason(&self, c: &Candidate, scores: &[SubgraphScore]) -> String {
+        match self.policy {
+            Policy::RandomFrontier => format!("random frontier, {:.1} m", c.distance_m),
+            Policy::Sgnav | Policy::SgnavNoRp if !scores.is_empty() => format!(
+                "frontier scored {:.2} by the scene graph, {:.1} m",
+                frontier_score(scores, c.cell_m),
+                c.distance_m
+            ),
+            _ => format!("nearest frontier, {:.1} m", c.distance_m),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::Provenance;
+
+    fn cand(id: u32, x: f32, distance_m: f32) -> Candidate {
+        Candidate {
+            id,
+            cell: (0, 0),
+            cell_m: [x, 0.0],
+            centroid_m: [x, 0.3],
+            distance_m,
+        }
+    }
+
+    fn score_at(x: f32, p_sub: f32) -> SubgraphScore {
+        SubgraphScore {
+            center: format!("o{x}"),
+            center_label: "sink".into(),
+            center_xy_m: [x, 0.0],
+            distance_m: 1.0 / p_sub,
+            p_sub,
+            reason: String::new(),
+            nodes: vec![],
+            edges: vec![],
+            signature: 0,
+            provenance: Provenance::Rule,
+            settled: true,
+        }
+    }
+
+    #[test]
+    fn fbe_takes_the_nearest_beyond_the_minimum_distance() {
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6);
+        let cs = [cand(0, 1.0, 1.0), cand(1, 3.0, 3.0), cand(2, -2.0, 2.0)];
+        let (c, reason) = s.choose(&cs, [0.0, 0.0], &[]).unwrap();
+        assert_eq!(c.id, 2, "the 1 m frontier is below the minimum");
+        assert_eq!(reason, "nearest frontier, 2.0 m");
+        // Only near frontiers left: the nearest of them.
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6);
+        assert_eq!(s.choose(&cs[..1], [0.0, 0.0], &[]).unwrap().0.id, 0);
+        assert!(s.choose(&[], [0.0, 0.0], &[]).is_none());
+    }
+
+    #[test]
+    fn a_chosen_frontier_is_kept_until_reached_or_gone() {
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0);
+        let cs = [cand(0, 2.0, 2.0), cand(1, 5.0, 5.0)];
+        assert_eq!(s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id, 0);
+        // A nearer frontier appears; the kept one still exists and is not reached.
+        let more = [cand(0, 2.0, 2.0), cand(1, 5.0, 5.0), cand(2, -1.0, 1.0)];
+        assert_eq!(s.choose(&more, [0.0, 0.0], &[]).unwrap().0.id, 0);
+        // Reached: choose again.
+        assert_eq!(s.choose(&more, [1.9, 0.0], &[]).unwrap().0.id, 2);
+        s.give_up_target();
+        assert_eq!(s.blacklist().len(), 1);
+        assert!(s.target().is_none());
+    }
+
+    #[test]
+    fn scene_graph_policies_follow_the_score() {
+        let mut s = FrontierSelector::new(Policy::SgnavNoRp, 0, 0.0);
+        let cs = [cand(0, 1.0, 1.0), cand(1, 6.0, 6.0)];
+        // A likely subgraph right next to the far frontier.
+        let scores = [score_at(6.2, 0.9), score_at(0.0, 0.05)];
+        let (c, reason) = s.choose(&cs, [0.0, 0.0], &scores).unwrap();
+        assert_eq!(c.id, 1);
+        assert!(reason.starts_with("frontier scored"), "{reason}");
+        assert!(s.score(&scores, &cs[1]) > s.score(&scores, &cs[0]));
+        // Without scores it is nearest-first.
+        let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0);
+        assert_eq!(s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id, 0);
+    }
+
+    #[test]
+    fn random_frontier_is_seeded() {
+        let cs: Vec<Candidate> = (0..8)
+            .map(|i| cand(i, i as f32 * 2.0, 2.0 + i as f32))
+            .collect();
+        let picks = |seed| {
+            let mut s = FrontierSelector::new(Policy::RandomFrontier, seed, 0.0);
+            (0..5)
+                .map(|_| {
+                    let id = s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id;
+                    s.give_up_target();
+                    id
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(picks(3), picks(3));
+        assert_ne!(picks(3), picks(4));
+    }
+}

@@ -1,0 +1,229 @@
+//! The mapper: the session's occupancy grid, built from depth frames. It creates the grid on
+//! the first pose, marks where a forward step was blocked (from pose feedback: a step that
+//! did not move the robot hit something), integrates each frame's depth, and keeps the
+//! robot's own disk free so it can always plan out.
+
+use super::decision::Action;
+use super::stuck::{StuckDetector, StuckParams};
+use crate::geom::{Intrinsics, PlanarPose, distance_m};
+use crate::mapping::{DepthView, GridSpec, IntegrateParams, Integrator, OccupancyGrid};
+use crate::perception::Frame;
+
+/// Obstacle disk stamped where a forward step was blocked.
+const COLLISION_MARK_RADIUS_M: f32 = 0.08;
+/// Forward steps without progress before the current target is given up.
+const STUCK_STEPS_BEFORE_GIVING_UP: usize = 3;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapperParams {
+    pub grid: GridSpec,
+    pub integrate: IntegrateParams,
+    pub camera: Intrinsics,
+    pub agent_radius_m: f32,
+    pub camera_height_m: f32,
+    pub forward_step_m: f32,
+    pub collision_threshold_m: f32,
+}
+
+/// What one frame did to the map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MapUpdate {
+    /// The last forward steps made no progress: whatever the agent was driving to should be
+    /// given up.
+    pub stuck: bool,
+}
+
+pub struct Mapper {
+    p: MapperParams,
+    grid: Option<OccupancyGrid>,
+    integrator: Integrator,
+    stuck: StuckDetector,
+    /// Pose and action of the previous frame, to judge its outcome.
+    last: Option<(PlanarPose, Action)>,
+}
+
+impl Mapper {
+    pub fn new(p: MapperParams) -> Self {
+        Self {
+            stuck: StuckDetector::new(StuckParams {
+                min_forward_progress_m: p.collision_threshold_m,
+                forward_step_m: p.forward_step_m,
+            }),
+            p,
+            grid: None,
+            integrator: Integrator::new(),
+            last: None,
+        }
+    }
+
+    pub fn grid(&self) -> Option<&OccupancyGrid> {
+        self.grid.as_ref()
+    }
+
+    /// Remembers the action decided at `pose`, to judge its outcome on the next frame.
+    pub fn record_action(&mut self, pose: PlanarPose, action: Action) {
+        self.last = Some((pose, action));
+    }
+
+    /// Integrates one frame taken at `pose`. Fails (with a message for the client) when the
+    /// grid cannot be created or the agent left it.
+    pub fn update(&mut self, frame: &Frame, pose: PlanarPose) -> Result<MapUpdate, String> {
+        if self.grid.is_none() {
+            let grid = OccupancyGrid::with_inflation(self.p.grid, pose.xy_m, self.p.agent_radius_m)
+                .map_err(|e| format!("cannot create the map: {e}"))?;
+            self.grid = Some(grid);
+        }
+        let Some(grid) = self.grid.as_mut() else {
+            return Err("map unavailable".to_string());
+        };
+        if grid.world_to_cell(pose.xy_m).is_none() {
+            return Err(format!(
+                "the agent at ({:.2}, {:.2}) left the {:.0} m map; open a new session",
+                pose.xy_m[0],
+                pose.xy_m[1],
+                grid.spec().size_cells as f32 * grid.cell_m()
+            ));
+        }
+        let mut update = MapUpdate::default();
+        if let Some((before, action)) = self.last {
+            let report = self.stuck.update(before, action, pose);
+            if let Some(p) = report.collision_point_m {
+                stamp_obstacle(grid, p, COLLISION_MARK_RADIUS_M);
+            }
+            if report.no_progress_steps >= STUCK_STEPS_BEFORE_GIVING_UP {
+                update.stuck = true;
+                self.stuck.reset();
+            }
+        }
+        let view = DepthView {
+            intrinsics: self.p.camera,
+            pose: frame.pose,
+            depth_m: &frame.depth.depth_m,
+            floor_z_m: frame.pose.position().z - self.p.camera_height_m,
+        };
+        self.integrator
+            .integrate(grid, &view, &self.p.integrate)
+            .map_err(|e| format!("depth integration failed: {e}"))?;
+        grid.force_free_disk(pose.xy_m, self.p.agent_radius_m);
+        Ok(update)
+    }
+}
+
+fn stamp_obstacle(grid: &mut OccupancyGrid, center_m: [f32; 2], radius_m: f32) {
+    let cell_m = grid.cell_m();
+    let r = (radius_m / cell_m).ceil() as i64;
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let p = [
+                center_m[0] + dx as f32 * cell_m,
+                center_m[1] + dy as f32 * cell_m,
+            ];
+            if distance_m(p, center_m) <= radius_m + 1e-4 {
+                grid.mark_obstacle_at(p);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Pose;
+    use crate::mapping::Cell;
+    use crate::mapping::bench_support::{CAMERA_HEIGHT_M, room_frame};
+    use crate::perception::DepthImage;
+
+    fn mapper(k: Intrinsics) -> Mapper {
+        Mapper::new(MapperParams {
+            grid: GridSpec {
+                size_cells: 200,
+                cell_m: 0.05,
+            },
+            integrate: IntegrateParams::default(),
+            camera: k,
+            agent_radius_m: 0.18,
+            camera_height_m: CAMERA_HEIGHT_M,
+            forward_step_m: 0.25,
+            collision_threshold_m: 0.08,
+        })
+    }
+
+    fn frame(pose: Pose, k: &Intrinsics, depth_m: Vec<f32>) -> Frame {
+        Frame {
+            seq: 1,
+            timestamp_s: 0.0,
+            pose,
+            depth: DepthImage {
+                width: k.width,
+                height: k.height,
+                depth_m,
+            },
+            rgb: None,
+            detections: Vec::new(),
+        }
+    }
+
+    fn planar(pose: &Pose) -> PlanarPose {
+        PlanarPose {
+            xy_m: [pose.position().x, pose.position().y],
+            yaw_rad: pose.yaw_rad(),
+        }
+    }
+
+    #[test]
+    fn builds_the_grid_from_depth_and_keeps_the_agent_free() {
+        let (k, pose, depth) = room_frame(64, 48);
+        let mut m = mapper(k);
+        assert!(m.grid().is_none());
+        let up = m.update(&frame(pose, &k, depth), planar(&pose)).unwrap();
+        assert!(!up.stuck);
+        let g = m.grid().unwrap();
+        let count = |c: Cell| {
+            (0..200)
+                .flat_map(|x| (0..200).map(move |y| (x, y)))
+                .filter(|&(x, y)| g.get(x, y) == Some(c))
+                .count()
+        };
+        assert!(count(Cell::Obstacle) > 20, "the room's wall is mapped");
+        assert!(count(Cell::Free) > 200, "the floor in view is free");
+        let (ax, ay) = g.world_to_cell(planar(&pose).xy_m).unwrap();
+        assert_eq!(g.get(ax, ay), Some(Cell::Free));
+    }
+
+    #[test]
+    fn a_blocked_step_is_stamped_and_three_give_up() {
+        let (k, pose, depth) = room_frame(32, 24);
+        let mut m = mapper(k);
+        let here = planar(&pose);
+        m.update(&frame(pose, &k, depth.clone()), here).unwrap();
+        let mut stuck = Vec::new();
+        for _ in 0..3 {
+            m.record_action(here, Action::MoveForward);
+            stuck.push(
+                m.update(&frame(pose, &k, depth.clone()), here)
+                    .unwrap()
+                    .stuck,
+            );
+        }
+        assert_eq!(stuck, vec![false, false, true]);
+        let (s, c) = here.yaw_rad.sin_cos();
+        let ahead = [here.xy_m[0] + 0.25 * c, here.xy_m[1] + 0.25 * s];
+        let g = m.grid().unwrap();
+        let (x, y) = g.world_to_cell(ahead).unwrap();
+        assert_eq!(g.get(x, y), Some(Cell::Obstacle));
+    }
+
+    #[test]
+    fn leaving_the_map_is_an_error() {
+        let (k, pose, depth) = room_frame(16, 12);
+        let mut m = mapper(k);
+        m.update(&frame(pose, &k, depth.clone()), planar(&pose))
+            .unwrap();
+        let far = PlanarPose {
+            xy_m: [40.0, 0.0],
+            yaw_rad: 0.0,
+        };
+        let e = m.update(&frame(pose, &k, depth), far).unwrap_err();
+        assert!(e.contains("left the"), "{e}");
+    }
+}
