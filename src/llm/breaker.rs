@@ -2,8 +2,12 @@
 //! and refuses requests for `cooldown`, then lets a single probe through (half-open); the
 //! probe's outcome closes or re-opens it. While open, questions fall back to the embedded
 //! reasoner at once instead of waiting out their deadlines against a dead server.
+//!
+//! Times are tokio's clock, like the rest of the pool, and always passed in: the breaker
+//! never reads a clock itself.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use tokio::time::Instant;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BreakerState {
