@@ -1,29 +1,34 @@
 //! The LLM pool's failure handling against a fault-injection endpoint: a small
 //! OpenAI-compatible HTTP server (named as a fake; it exists only to produce the failures a
 //! real server produces rarely and on no schedule): 429 with `Retry-After`, 500s, invalid
-//! JSON. The happy path against a real model is in `tests/llm.rs`.
+//! JSON, and edge replies held until the test releases them. The happy path against a real
+//! model is in `tests/llm.rs`; the exact waits of the retry policy are unit-tested on a
+//! paused clock in `src/llm/pool/retry.rs`.
+//!
+//! Nothing here sleeps or reads a clock: answers are awaited through the tickets' `Notify`,
+//! and the held edge replies make the order of requests the test's.
 
 use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
-use sgnav::llm::{Dialect, EndpointConfig, LlmConfig, LlmError, LlmPool, Query, Reply};
+use sgnav::llm::{Dialect, EndpointConfig, LlmConfig, LlmError, LlmPool, Query, Reply, Ticket};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::Duration;
-use tokio::sync::Notify;
+use tokio::sync::{Notify, Semaphore};
 use tokio_util::sync::CancellationToken;
 
 #[derive(Clone, Copy)]
 enum Script {
-    /// 429 with `Retry-After: 1` on the first call, then a valid reply.
-    RateLimitOnce,
+    /// 429 with `Retry-After: {0}` (seconds) on the first call, then a valid reply.
+    RateLimitOnce(u64),
     /// Always 500.
     AlwaysFail,
     /// Always prose without JSON.
     Garbage,
-    /// Answers edge prompts with "near" for every pair, slowly, recording pairs per request.
-    SlowEdges,
+    /// Answers edge prompts with "near" for every pair, recording pairs per request; each
+    /// reply waits for a permit of `release`, and each arrival is announced on `arrived`.
+    HeldEdges,
 }
 
 #[derive(Clone)]
@@ -31,6 +36,8 @@ struct FaultInjectionLlm {
     script: Script,
     calls: Arc<AtomicUsize>,
     pairs_per_request: Arc<std::sync::Mutex<Vec<usize>>>,
+    arrived: tokio::sync::mpsc::UnboundedSender<usize>,
+    release: Arc<Semaphore>,
 }
 
 async fn chat(State(s): State<FaultInjectionLlm>, axum::Json(body): axum::Json<Value>) -> Response {
@@ -43,56 +50,81 @@ async fn chat(State(s): State<FaultInjectionLlm>, axum::Json(body): axum::Json<V
         .into_response()
     };
     match s.script {
-        Script::RateLimitOnce if n == 0 => (
+        Script::RateLimitOnce(retry_after_s) if n == 0 => (
             StatusCode::TOO_MANY_REQUESTS,
-            [("retry-after", "1")],
+            [("retry-after", retry_after_s.to_string())],
             "slow down",
         )
             .into_response(),
-        Script::RateLimitOnce => {
+        Script::RateLimitOnce(_) => {
             assert_eq!(body["response_format"]["type"], "json_object");
             reply("```json\n{\"distance\": 1.5, \"reason\": \"close\"}\n```")
         }
         Script::AlwaysFail => (StatusCode::INTERNAL_SERVER_ERROR, "boom").into_response(),
         Script::Garbage => reply("I think they are pretty close to each other."),
-        Script::SlowEdges => {
+        Script::HeldEdges => {
             let n = body["response_format"]["schema"]["properties"]["relationships"]["minItems"]
                 .as_u64()
                 .unwrap_or(0) as usize;
             s.pairs_per_request.lock().expect("lock").push(n);
-            tokio::time::sleep(Duration::from_millis(300)).await;
+            let _ = s.arrived.send(n);
+            let permit = s.release.acquire().await.expect("release semaphore");
+            permit.forget();
             reply(&json!({"relationships": vec!["near"; n]}).to_string())
         }
     }
 }
 
 async fn fake(script: Script) -> (String, Arc<AtomicUsize>) {
-    let (url, calls, _) = fake_recording(script).await;
-    (url, calls)
+    let f = fake_recording(script).await;
+    (f.url, f.calls)
 }
 
-async fn fake_recording(
-    script: Script,
-) -> (String, Arc<AtomicUsize>, Arc<std::sync::Mutex<Vec<usize>>>) {
+/// A running fault-injection endpoint and what it recorded.
+struct Fake {
+    url: String,
+    calls: Arc<AtomicUsize>,
+    pairs_per_request: Arc<std::sync::Mutex<Vec<usize>>>,
+    /// Pairs of each request, as it arrives (held-edges script).
+    arrived: tokio::sync::mpsc::UnboundedReceiver<usize>,
+    /// One permit lets one held reply go (held-edges script).
+    release: Arc<Semaphore>,
+}
+
+async fn fake_recording(script: Script) -> Fake {
     let calls = Arc::new(AtomicUsize::new(0));
     let pairs = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let (arrived_tx, arrived) = tokio::sync::mpsc::unbounded_channel();
+    let release = Arc::new(Semaphore::new(0));
     let app = axum::Router::new()
         .route("/v1/chat/completions", axum::routing::post(chat))
         .with_state(FaultInjectionLlm {
             script,
             calls: calls.clone(),
             pairs_per_request: pairs.clone(),
+            arrived: arrived_tx,
+            release: release.clone(),
         });
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
         .await
         .expect("bind");
     let addr = listener.local_addr().expect("addr");
     tokio::spawn(async move { axum::serve(listener, app).await });
-    (format!("http://{addr}/v1"), calls, pairs)
+    Fake {
+        url: format!("http://{addr}/v1"),
+        calls,
+        pairs_per_request: pairs,
+        arrived,
+        release,
+    }
 }
 
 fn pool(base_url: String, max_retries: u32) -> LlmPool {
-    let cfg = LlmConfig {
+    pool_with(base_url, max_retries, |_| {})
+}
+
+fn pool_with(base_url: String, max_retries: u32, tweak: impl FnOnce(&mut LlmConfig)) -> LlmPool {
+    let mut cfg = LlmConfig {
         endpoints: vec![EndpointConfig {
             name: Some("fake".into()),
             base_url,
@@ -108,6 +140,7 @@ fn pool(base_url: String, max_retries: u32) -> LlmPool {
         max_retries,
         ..LlmConfig::default()
     };
+    tweak(&mut cfg);
     let mut registry = prometheus_client::registry::Registry::default();
     let metrics = sgnav::llm::LlmMetrics::register(&mut registry);
     LlmPool::start(cfg, metrics, CancellationToken::new())
@@ -127,20 +160,24 @@ async fn answer(pool: &LlmPool, q: Query) -> Result<Reply, LlmError> {
 async fn answer_for(pool: &LlmPool, session: &str, q: Query) -> Result<Reply, LlmError> {
     let notify = Arc::new(Notify::new());
     let ticket = pool.submit(session, q, notify.clone());
-    for _ in 0..100 {
+    outcome(&ticket, &notify).await
+}
+
+/// Waits for the ticket's outcome. The pool fills a ticket before it notifies, and a
+/// `Notify` keeps a wake-up that comes before the wait, so none is missed.
+async fn outcome(ticket: &Ticket, notify: &Notify) -> Result<Reply, LlmError> {
+    loop {
         if let Some(r) = ticket.result() {
             return r;
         }
-        let _ = tokio::time::timeout(Duration::from_millis(100), notify.notified()).await;
+        notify.notified().await;
     }
-    panic!("no answer within 10 s");
 }
 
 #[tokio::test]
-async fn retries_a_429_after_retry_after_and_repairs_the_reply() {
-    let (url, calls) = fake(Script::RateLimitOnce).await;
+async fn retries_a_429_and_repairs_the_reply() {
+    let (url, calls) = fake(Script::RateLimitOnce(1)).await;
     let cfg_pool = pool(url, 1);
-    let started = std::time::Instant::now();
     let r = answer(&cfg_pool, question("sofa")).await;
     assert_eq!(
         r,
@@ -150,14 +187,28 @@ async fn retries_a_429_after_retry_after_and_repairs_the_reply() {
         })
     );
     assert_eq!(calls.load(Ordering::SeqCst), 2, "one retry");
-    assert!(
-        started.elapsed() >= Duration::from_millis(900),
-        "Retry-After: 1 was not honoured"
-    );
     // The same question again is a cache hit: no third call.
     assert!(answer(&cfg_pool, question("sofa")).await.is_ok());
     assert_eq!(calls.load(Ordering::SeqCst), 2);
     assert_eq!(cfg_pool.status().caches.category.hits, 1);
+}
+
+#[tokio::test]
+async fn a_retry_after_beyond_the_deadline_is_not_waited_for() {
+    // With the server's 30 s the retry would end after the question's 10 s deadline, so
+    // the pool gives up at once; had it ignored Retry-After, its 10 ms backoff would have
+    // retried and been answered.
+    let (url, calls) = fake(Script::RateLimitOnce(30)).await;
+    let p = pool_with(url, 3, |c| {
+        c.request_deadline_ms = 10_000;
+        c.retry_max_ms = 60_000;
+    });
+    let r = answer(&p, question("sofa")).await;
+    assert!(
+        matches!(&r, Err(LlmError::Endpoint(m)) if m.contains("429")),
+        "{r:?}"
+    );
+    assert_eq!(calls.load(Ordering::SeqCst), 1, "no retry");
 }
 
 #[tokio::test]
@@ -213,42 +264,41 @@ fn relation(a: &str, b: &str) -> Query {
 
 #[tokio::test]
 async fn queued_pairs_of_several_sessions_share_one_prompt_and_identical_ones_one_flight() {
-    let (url, calls, pairs) = fake_recording(Script::SlowEdges).await;
-    let p = pool(url, 0);
-    // The first pair occupies the only slot; what arrives meanwhile waits and is merged.
-    let first = tokio::spawn({
-        let p = p.clone();
-        async move { answer_for(&p, "robot-a", relation("chair", "table")).await }
-    });
-    tokio::time::sleep(Duration::from_millis(100)).await;
-    let waiting = [
+    let mut fake = fake_recording(Script::HeldEdges).await;
+    let p = pool(fake.url.clone(), 0);
+    let notify = Arc::new(Notify::new());
+    // The first pair occupies the only slot: its request is held at the endpoint.
+    let first = p.submit("robot-a", relation("chair", "table"), notify.clone());
+    assert_eq!(
+        fake.arrived.recv().await,
+        Some(1),
+        "the first request, one pair"
+    );
+    // What arrives meanwhile waits and is merged; the duplicate joins its flight.
+    let waiting: Vec<Ticket> = [
         ("robot-a", relation("sofa", "tv")),
         ("robot-b", relation("bed", "pillow")),
         ("robot-c", relation("bed", "pillow")),
-    ];
-    let handles: Vec<_> = waiting
-        .into_iter()
-        .map(|(session, q)| {
-            let p = p.clone();
-            tokio::spawn(async move { answer_for(&p, session, q).await })
-        })
-        .collect();
+    ]
+    .into_iter()
+    .map(|(session, q)| p.submit(session, q, notify.clone()))
+    .collect();
+    assert_eq!(p.status().queue.edge, 2, "two distinct pairs queued");
+    fake.release.add_permits(1);
     assert_eq!(
-        first.await.expect("join"),
-        Ok(Reply::Relation(Some("near".into())))
+        fake.arrived.recv().await,
+        Some(2),
+        "two sessions' pairs in one prompt, the duplicate pair asked once"
     );
-    for h in handles {
+    fake.release.add_permits(1);
+    for t in std::iter::once(&first).chain(&waiting) {
         assert_eq!(
-            h.await.expect("join"),
+            outcome(t, &notify).await,
             Ok(Reply::Relation(Some("near".into())))
         );
     }
-    assert_eq!(calls.load(Ordering::SeqCst), 2);
-    assert_eq!(
-        *pairs.lock().expect("lock"),
-        vec![1, 2],
-        "two sessions' pairs in one prompt, the duplicate pair asked once"
-    );
+    assert_eq!(fake.calls.load(Ordering::SeqCst), 2);
+    assert_eq!(*fake.pairs_per_request.lock().expect("lock"), vec![1, 2]);
     let status = p.status();
     let joined: u64 = status
         .sessions
