@@ -337,12 +337,17 @@ impl Registry {
     }
 
     /// Validates and decodes `raw` against the session's camera, then queues it for the
-    /// actor; the admission is released when the decision is back.
+    /// actor; the admission is released when the decision is back. A frame admitted before
+    /// draining began but whose body arrived after is refused as draining too: nothing of
+    /// it has started, and only frames already queued for an actor are in flight.
     pub async fn submit_admitted(
         &self,
         admission: Admission,
         raw: &RawFrame,
     ) -> Result<Arc<Decision>, FrameError> {
+        if self.is_draining() {
+            return Err(SessionError::Draining.into());
+        }
         let handle = &admission.handle;
         let id = handle.id.as_ref();
         {

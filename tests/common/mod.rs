@@ -1,4 +1,7 @@
-//! Shared helpers for the integration tests: a real server on port 0 and frame builders.
+//! Shared helpers for the integration tests: a real server on port 0, frame builders, and
+//! the synchronisation the tests use instead of sleeping: conditions polled a bounded
+//! number of times (yielding between polls), server-side signals read from `/metrics`, and
+//! a hang guard.
 
 #![allow(dead_code)]
 
@@ -8,8 +11,10 @@ use base64::Engine;
 use serde_json::{Value, json};
 use sgnav::config::Config;
 use sgnav_core::geom::Intrinsics;
+use std::future::Future;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 use world::{Robot, Room, View};
@@ -181,4 +186,125 @@ pub async fn post_frame(
     let d: Value = resp.json().await.expect("decision json");
     assert_eq!(d["seq"], seq);
     d
+}
+
+/// How many times [`eventually`] polls before it gives up.
+pub const POLLS: usize = 2_000;
+
+/// Polls `condition` until it holds, yielding to the runtime between polls, at most
+/// [`POLLS`] times; panics with `what` if it never held. For conditions that something
+/// already under way makes true (a frame sent, a session closing), never for waiting out
+/// a duration.
+pub async fn eventually<F, Fut>(what: &str, mut condition: F)
+where
+    F: FnMut() -> Fut,
+    Fut: Future<Output = bool>,
+{
+    for _ in 0..POLLS {
+        if condition().await {
+            return;
+        }
+        tokio::task::yield_now().await;
+    }
+    panic!("{what}: still not so after {POLLS} polls");
+}
+
+/// Far above anything a working build takes; see [`hang_guard`].
+const HANG_GUARD: Duration = Duration::from_secs(120);
+
+/// Awaits `fut`, failing the test if it never completes. Not a latency check: the limit is
+/// far above what any step takes and no assertion depends on how fast anything was; it
+/// only turns a hang (a bug: a stream that never ends) into a failure naming `what`.
+pub async fn hang_guard<T>(what: &str, fut: impl Future<Output = T>) -> T {
+    match tokio::time::timeout(HANG_GUARD, fut).await {
+        Ok(v) => v,
+        Err(_) => panic!("hang guard: {what} never happened"),
+    }
+}
+
+/// The value of the series `series` (name and labels exactly as exposed) in an OpenMetrics
+/// text, if present.
+pub fn metric(text: &str, series: &str) -> Option<f64> {
+    text.lines().find_map(|l| {
+        l.strip_prefix(series)
+            .and_then(|rest| rest.strip_prefix(' '))
+            .and_then(|v| v.trim().parse().ok())
+    })
+}
+
+/// Frames the server has decoded and handed to a session actor's mailbox (or found it
+/// full): the decode stage is observed right before the frame is queued, after every
+/// refusal that can come first (draining, admission, validation).
+pub async fn frames_handed_to_actors(server: &TestServer) -> u64 {
+    let text = server.get_text("/metrics").await;
+    metric(
+        &text,
+        "sgnav_stage_duration_seconds_count{stage=\"decode\"}",
+    )
+    .unwrap_or(0.0) as u64
+}
+
+/// Waits until `n` frames have been handed to session actors (see
+/// [`frames_handed_to_actors`]).
+pub async fn until_frames_handed_to_actors(server: &TestServer, n: u64) {
+    eventually(&format!("{n} frames handed to session actors"), || async {
+        frames_handed_to_actors(server).await >= n
+    })
+    .await;
+}
+
+/// A scripted robot's run: every decision, and the forward steps that hit something.
+pub struct Run {
+    pub decisions: Vec<Value>,
+    pub collisions: usize,
+    pub robot: Robot,
+}
+
+/// Drives `robot` in `room` by session `id`'s decisions, one frame per step, until a
+/// decision's mode is `done` or after `max_steps` frames. `SGNAV_TEST_TRACE=1` prints each
+/// step.
+pub async fn drive(
+    server: &TestServer,
+    id: &str,
+    room: &Room,
+    mut robot: Robot,
+    max_steps: u64,
+) -> Run {
+    let client = reqwest::Client::new();
+    let trace = std::env::var_os("SGNAV_TEST_TRACE").is_some();
+    let mut decisions = Vec::new();
+    let mut collisions = 0;
+    for seq in 1..=max_steps {
+        let d = post_frame(&client, server, id, seq, &robot, room).await;
+        let action = d["action"].as_str().expect("action").to_string();
+        if trace {
+            eprintln!(
+                "{seq:>4} at ({:.2},{:.2}) yaw {:>5.0}° {:<12} {:<11} target {} d={} | {}",
+                robot.xy[0],
+                robot.xy[1],
+                robot.yaw_rad.to_degrees(),
+                action,
+                d["mode"].as_str().unwrap_or(""),
+                d["target"]["position"],
+                d["target"]["distance_m"],
+                d["explanation"]["summary"].as_str().unwrap_or("")
+            );
+        }
+        if robot.apply(&action, room) {
+            collisions += 1;
+            if trace {
+                eprintln!("     ^ collision");
+            }
+        }
+        let done = d["mode"] == "done";
+        decisions.push(d);
+        if done {
+            break;
+        }
+    }
+    Run {
+        decisions,
+        collisions,
+        robot,
+    }
 }
