@@ -4,59 +4,8 @@
 mod common;
 
 use common::world::{Robot, Room};
-use common::{TestServer, create_session, post_frame};
+use common::{TestServer, create_session, drive};
 use serde_json::Value;
-
-struct Run {
-    decisions: Vec<Value>,
-    collisions: usize,
-    robot: Robot,
-}
-
-async fn drive(
-    server: &TestServer,
-    id: &str,
-    room: &Room,
-    mut robot: Robot,
-    max_steps: u64,
-) -> Run {
-    let client = reqwest::Client::new();
-    let mut decisions = Vec::new();
-    let mut collisions = 0;
-    for seq in 1..=max_steps {
-        let d = post_frame(&client, server, id, seq, &robot, room).await;
-        let action = d["action"].as_str().expect("action").to_string();
-        if std::env::var_os("SGNAV_TEST_TRACE").is_some() {
-            eprintln!(
-                "{seq:>4} at ({:.2},{:.2}) yaw {:>5.0}° {:<12} {:<11} target {} d={} | {}",
-                robot.xy[0],
-                robot.xy[1],
-                robot.yaw_rad.to_degrees(),
-                action,
-                d["mode"].as_str().unwrap_or(""),
-                d["target"]["position"],
-                d["target"]["distance_m"],
-                d["explanation"]["summary"].as_str().unwrap_or("")
-            );
-        }
-        if robot.apply(&action, room) {
-            collisions += 1;
-            if std::env::var_os("SGNAV_TEST_TRACE").is_some() {
-                eprintln!("     ^ collision");
-            }
-        }
-        let done = d["mode"] == "done";
-        decisions.push(d);
-        if done {
-            break;
-        }
-    }
-    Run {
-        decisions,
-        collisions,
-        robot,
-    }
-}
 
 fn explored_fraction(png_bytes: &[u8], room: &Room, cell_m: f32) -> f32 {
     let decoder = png::Decoder::new(png_bytes);
