@@ -12,14 +12,15 @@
 mod common;
 
 use common::world::{Robot, Room};
-use common::{TestServer, camera, create_session, frame_json};
+use common::{TestServer, camera, create_session, frame_json, hang_guard};
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::Stdio;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::process::{Child, ChildStdin, Command};
 use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
 
@@ -81,21 +82,15 @@ impl Transcript {
     }
 }
 
-/// The browser script as a child process; killed if the test ends early.
+/// The browser script as a child process; killed if the test ends early. Its output is
+/// read by two tasks that end when the script's pipes close, so once both have ended the
+/// transcript holds everything the script printed.
 struct Script {
     child: Child,
     stdin: Option<ChildStdin>,
     lines: mpsc::UnboundedReceiver<String>,
+    readers: Vec<JoinHandle<()>>,
     log: Transcript,
-}
-
-impl Drop for Script {
-    fn drop(&mut self) {
-        if matches!(self.child.try_wait(), Ok(None)) {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
 }
 
 impl Script {
@@ -109,92 +104,94 @@ impl Script {
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
+            .kill_on_drop(true)
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start `node` ({e}): install Node.js 20 or newer"));
         let log = Transcript::default();
         let (tx, lines) = mpsc::unbounded_channel();
+        let mut readers = Vec::new();
         if let Some(out) = child.stdout.take() {
             let log = log.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(out).lines().map_while(Result::ok) {
+            readers.push(tokio::spawn(async move {
+                let mut out = BufReader::new(out).lines();
+                while let Ok(Some(line)) = out.next_line().await {
                     log.push(format!("[e2e] {line}"));
                     let _ = tx.send(line);
                 }
-            });
+            }));
         }
         if let Some(err) = child.stderr.take() {
             let log = log.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(err).lines().map_while(Result::ok) {
+            readers.push(tokio::spawn(async move {
+                let mut err = BufReader::new(err).lines();
+                while let Ok(Some(line)) = err.next_line().await {
                     log.push(format!("[e2e stderr] {line}"));
                 }
-            });
+            }));
         }
         let stdin = child.stdin.take();
         Self {
             child,
             stdin,
             lines,
+            readers,
             log,
         }
     }
 
     /// Waits for a line equal to `word`; fails with the transcript if the script exits or
-    /// says something else first, or after `timeout`.
-    async fn expect_line(&mut self, word: &str, timeout: Duration) {
-        match tokio::time::timeout(timeout, self.lines.recv()).await {
-            Ok(Some(line)) if line.trim() == word => {}
-            Ok(Some(line)) => panic!(
+    /// says something else first. The script gives up by itself if the page does not get
+    /// there (each of its steps has a limit, and so has the whole script), so this wait
+    /// ends either way.
+    async fn expect_line(&mut self, word: &str) {
+        match hang_guard(&format!("the e2e script saying {word}"), self.lines.recv()).await {
+            Some(line) if line.trim() == word => {}
+            Some(line) => panic!(
                 "dashboard e2e: expected {word}, got {line:?}\n{}",
-                self.finish_log()
+                self.finish_log().await
             ),
-            Ok(None) => panic!(
+            None => panic!(
                 "dashboard e2e: the script ended before {word}\n{}",
-                self.finish_log()
-            ),
-            Err(_) => panic!(
-                "dashboard e2e: no {word} within {timeout:?}\n{}",
-                self.finish_log()
+                self.finish_log().await
             ),
         }
     }
 
-    fn send(&mut self, line: &str) {
+    async fn send(&mut self, line: &str) {
         self.log.push(format!("[test] {line}"));
-        let ok = self
-            .stdin
-            .as_mut()
-            .map(|s| writeln!(s, "{line}").and_then(|_| s.flush()).is_ok())
-            .unwrap_or(false);
+        let ok = match self.stdin.as_mut() {
+            Some(s) => {
+                s.write_all(format!("{line}\n").as_bytes()).await.is_ok() && s.flush().await.is_ok()
+            }
+            None => false,
+        };
         assert!(ok, "cannot write to the e2e script\n{}", self.log.text());
     }
 
-    /// Lets the reader threads drain what the script printed, then the transcript.
-    fn finish_log(&mut self) -> String {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        std::thread::sleep(Duration::from_millis(200));
+    /// Waits until both output readers have reached the end of the script's output.
+    async fn drain_output(&mut self) {
+        for reader in self.readers.drain(..) {
+            let _ = hang_guard("the e2e script's output closing", reader).await;
+        }
+    }
+
+    /// Stops the script, then the whole transcript.
+    async fn finish_log(&mut self) -> String {
+        let _ = self.child.start_kill();
+        let _ = hang_guard("the killed e2e script exiting", self.child.wait()).await;
+        self.drain_output().await;
         self.log.text()
     }
 
-    async fn wait(&mut self, timeout: Duration) -> std::process::ExitStatus {
-        let deadline = Instant::now() + timeout;
-        loop {
-            match self.child.try_wait() {
-                Ok(Some(status)) => {
-                    // Reader threads end at EOF; give them a moment to flush.
-                    tokio::time::sleep(Duration::from_millis(200)).await;
-                    return status;
-                }
-                Ok(None) if Instant::now() < deadline => {
-                    tokio::time::sleep(Duration::from_millis(100)).await;
-                }
-                Ok(None) => panic!(
-                    "dashboard e2e: the script did not exit within {timeout:?}\n{}",
-                    self.finish_log()
-                ),
-                Err(e) => panic!("dashboard e2e: wait failed: {e}\n{}", self.log.text()),
+    /// The script's exit status, once it has exited and its output is all read.
+    async fn wait(&mut self) -> std::process::ExitStatus {
+        let status = hang_guard("the e2e script exiting", self.child.wait()).await;
+        match status {
+            Ok(status) => {
+                self.drain_output().await;
+                status
             }
+            Err(e) => panic!("dashboard e2e: wait failed: {e}\n{}", self.log.text()),
         }
     }
 }
@@ -242,7 +239,7 @@ fn prerequisites(dashboard_dir: &Path) {
         "dashboard e2e: npm package playwright-core is missing from {}: {fix}",
         dashboard_dir.join("node_modules").display()
     );
-    let node = Command::new("node").arg("--version").output();
+    let node = std::process::Command::new("node").arg("--version").output();
     assert!(
         node.as_ref().is_ok_and(|o| o.status.success()),
         "dashboard e2e: `node` does not run ({node:?}): install Node.js 20 or newer"
@@ -276,17 +273,17 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     let seen_at = drive.seq;
 
     let mut script = Script::spawn(&dashboard_dir, &server.base, &id, &shots);
-    script.expect_line("READY", Duration::from_secs(90)).await;
+    script.expect_line("READY").await;
 
-    // The page is live: the rest of the run, at least a few decisions, until done.
+    // The page is live: the rest of the run, at least a few decisions, until done. They
+    // go out as fast as the service answers; the page's event stream buffers them, and
+    // the script waits for the page to show the last one.
     loop {
         let d = drive.step().await;
         let done = d["mode"] == "done";
         if (done && drive.seq >= seen_at + 3) || drive.seq >= 300 {
             break;
         }
-        // A robot's pace, so the page sees the run unfold.
-        tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let last = drive.last.clone();
     assert_eq!(last["mode"], "done", "the run ends at the bed: {last}");
@@ -296,18 +293,18 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
         "seq": last["seq"],
         "received": drive.seq - seen_at,
     });
-    script.send(&format!("LAST {expected}"));
+    script.send(&format!("LAST {expected}")).await;
 
-    script.expect_line("DELETE", Duration::from_secs(90)).await;
+    script.expect_line("DELETE").await;
     let resp = client
         .delete(server.url(&format!("/v1/sessions/{id}")))
         .send()
         .await
         .expect("delete");
     assert_eq!(resp.status(), 204, "delete session");
-    script.send("DELETED");
+    script.send("DELETED").await;
 
-    let status = script.wait(Duration::from_secs(60)).await;
+    let status = script.wait().await;
     let log = script.log.text();
     println!("{log}");
     assert!(
