@@ -367,6 +367,10 @@ mod tests {
         assert_eq!(c.agent.forward_step_m, 0.25);
         assert_eq!(c.agent.turn_deg, 30.0);
         assert_eq!(c.navigation.max_steps, 500);
+        assert_eq!(c.navigation.success_distance_m, 1.0);
+        // Re-perception: S_thres = 0.8 within N_max = 10 observations.
+        assert_eq!(c.navigation.credibility_threshold, 0.8);
+        assert_eq!(c.navigation.max_verify_observations, 10);
     }
 
     #[test]

@@ -3,6 +3,12 @@
 //! port 0. One server process for the whole file, driven in three phases: a session whose
 //! decisions use LLM answers, several sessions sharing the endpoint, and the LLM server
 //! killed mid-episode.
+//!
+//! Nothing is ordered by sleeping and nothing asserts how long anything took: the LLM
+//! server is ready when it says so on stderr; "decisions do not wait for the LLM" shows as
+//! decisions made while LLM questions were still outstanding (stand-in scores, a busy
+//! pool); the one wait on the LLM server's own progress (the pool draining) polls the
+//! pool's status at a slow pace only so as not to compete with the model for the CPU.
 
 mod common;
 
@@ -11,6 +17,7 @@ use common::{TestServer, post_frame};
 use serde_json::{Value, json};
 use std::process::Stdio;
 use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, BufReader};
 
 /// Decisions wait at most this long for LLM answers (async sessions).
 const DECISION_DEADLINE_MS: u64 = 400;
@@ -44,32 +51,60 @@ async fn model_path() -> String {
 }
 
 impl LlamaServer {
+    /// Starts the server and returns once it has logged that it accepts connections
+    /// (uvicorn's "Uvicorn running on ..." on stderr) and answers `GET /models`.
     async fn start() -> Self {
         let model = model_path().await;
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .and_then(|l| l.local_addr())
             .expect("free port")
             .port();
-        let child = tokio::process::Command::new(python())
+        let mut child = tokio::process::Command::new(python())
             .args(["-m", "llama_cpp.server", "--model", &model])
             .args(["--host", "127.0.0.1", "--port", &port.to_string()])
             .args(["--n_ctx", "4096", "--n_threads", "2"])
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(Stdio::piped())
             .kill_on_drop(true)
             .spawn()
             .expect("start llama_cpp.server (run `bash scripts/test.sh` to install it)");
-        let base_url = format!("http://127.0.0.1:{port}/v1");
-        let client = reqwest::Client::new();
-        for _ in 0..600 {
-            if let Ok(r) = client.get(format!("{base_url}/models")).send().await
-                && r.status().is_success()
-            {
-                return Self { child, base_url };
+        let stderr = child.stderr.take().expect("stderr");
+        let (ready_tx, ready) = tokio::sync::oneshot::channel::<Result<(), String>>();
+        // Keeps reading stderr for the server's whole life, so the pipe never fills up.
+        tokio::spawn(async move {
+            let mut lines = BufReader::new(stderr).lines();
+            let mut ready_tx = Some(ready_tx);
+            let mut seen = Vec::new();
+            while let Ok(Some(line)) = lines.next_line().await {
+                if ready_tx.is_some() {
+                    if line.contains("Uvicorn running on") {
+                        if let Some(tx) = ready_tx.take() {
+                            let _ = tx.send(Ok(()));
+                        }
+                    } else {
+                        seen.push(line);
+                    }
+                }
             }
-            tokio::time::sleep(Duration::from_millis(200)).await;
+            if let Some(tx) = ready_tx.take() {
+                let _ = tx.send(Err(seen.join("\n")));
+            }
+        });
+        match common::hang_guard("llama_cpp.server starting", ready).await {
+            Ok(Ok(())) => {}
+            Ok(Err(log)) => panic!("llama_cpp.server exited before serving:\n{log}"),
+            Err(_) => panic!("llama_cpp.server's stderr reader ended"),
         }
-        panic!("llama_cpp.server did not come up on port {port}");
+        let base_url = format!("http://127.0.0.1:{port}/v1");
+        let models = reqwest::get(format!("{base_url}/models"))
+            .await
+            .expect("GET /models");
+        assert!(
+            models.status().is_success(),
+            "GET /models: {}",
+            models.status()
+        );
+        Self { child, base_url }
     }
 
     async fn kill(&mut self) {
@@ -231,24 +266,30 @@ async fn llm_reasoner_against_a_real_llama_server() {
         .collect();
     let all = futures::future::join_all(runs).await;
     assert!(all.iter().all(|d| d.len() == 8));
-    for d in all.iter().flatten() {
-        assert!(
-            d["timings_ms"]["reason"].as_f64().unwrap_or(f64::MAX)
-                < (DECISION_DEADLINE_MS + 2_000) as f64,
-            "a decision waited past its deadline: {}",
-            d["timings_ms"]
-        );
-    }
-    // The robots have their decisions; the questions they raised are still being answered.
-    // Once the pool is idle, every session must have had answers: none starved.
+    // The robots have their decisions, and did not wait for every answer: some decision
+    // scored a subgraph with the embedded reasoner's stand-in, or questions they raised
+    // are still being answered now.
     let mut status = server.get_json("/v1/llm").await;
+    let busy = |status: &Value| {
+        status["queue"]["decision"] != 0
+            || status["queue"]["edge"] != 0
+            || status["endpoints"][0]["in_flight"] != 0
+    };
+    let mut stand_ins = 0;
+    for id in &ids {
+        let info = server.get_json(&format!("/v1/sessions/{id}")).await;
+        stand_ins += reasoning(&info, "llm_stand_in_scores");
+    }
+    assert!(
+        stand_ins > 0 || busy(&status),
+        "decisions waited for all LLM answers: {status}"
+    );
+    // Once the pool is idle, every session must have had answers: none starved.
     for _ in 0..600 {
-        let idle = status["queue"]["decision"] == 0
-            && status["queue"]["edge"] == 0
-            && status["endpoints"][0]["in_flight"] == 0;
-        if idle {
+        if !busy(&status) {
             break;
         }
+        // Only the pace of polling an external server; the condition above decides.
         tokio::time::sleep(Duration::from_millis(500)).await;
         status = server.get_json("/v1/llm").await;
     }
@@ -272,21 +313,14 @@ async fn llm_reasoner_against_a_real_llama_server() {
         "relations asked by one session are not reused: {status}"
     );
 
-    // Phase 3: the LLM server dies mid-episode; decisions keep coming within the deadline
-    // from the embedded reasoner, and the breaker opens.
+    // Phase 3: the LLM server dies mid-episode; every frame still gets its decision, from
+    // the embedded reasoner, and the breaker opens.
     let id = create(&server, "bathtub", false).await;
     let before = drive(&server, &id, &room, 1, 2).await;
     assert_eq!(before.len(), 2);
     llama.kill().await;
     let after = drive(&server, &id, &room, 3, 8).await;
-    for d in &after {
-        assert!(
-            d["timings_ms"]["reason"].as_f64().unwrap_or(f64::MAX)
-                < (DECISION_DEADLINE_MS + 2_000) as f64,
-            "a decision waited past its deadline after the LLM died: {}",
-            d["timings_ms"]
-        );
-    }
+    assert_eq!(after.len(), 8, "every frame answered after the LLM died");
     let info = server.get_json(&format!("/v1/sessions/{id}")).await;
     assert!(reasoning(&info, "llm_fallbacks") > 0, "{info}");
     assert!(reasoning(&info, "llm_failed") > 0, "{info}");
