@@ -103,14 +103,14 @@ pub struct BenchArgs {
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Summary {
-    median: f64,
-    p95: f64,
-    p99: f64,
-    n: usize,
+pub(crate) struct Summary {
+    pub median: f64,
+    pub p95: f64,
+    pub p99: f64,
+    pub n: usize,
 }
 
-fn summarize(mut v: Vec<f64>) -> Summary {
+pub(crate) fn summarize(mut v: Vec<f64>) -> Summary {
     v.sort_by(f64::total_cmp);
     let at = |q: f64| -> f64 {
         if v.is_empty() {
@@ -324,6 +324,7 @@ fn stage_bench(args: &BenchArgs) -> anyhow::Result<()> {
         summarize(big_ms),
     );
     graph_bench(args)?;
+    crate::bench_geometry::run(args.frames)?;
     if live_bytes() == 0 && session_bytes == 0 {
         println!("session memory: not measured (binary without the counting allocator)");
     } else {

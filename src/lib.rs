@@ -7,6 +7,7 @@
 
 pub mod api;
 pub mod bench;
+pub mod bench_geometry;
 pub mod bench_llm;
 pub mod config;
 pub mod contract;

@@ -8,6 +8,7 @@
 //! time or in its tests.
 
 pub mod agent;
+pub mod bench_support;
 pub mod bvh;
 pub mod camera;
 pub mod client;
@@ -20,6 +21,7 @@ pub mod hallway;
 pub mod house;
 pub mod metrics;
 pub mod oracle;
+pub mod parry_cast;
 pub mod play;
 pub mod procthor;
 pub mod render;

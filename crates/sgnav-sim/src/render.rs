@@ -4,13 +4,28 @@
 //! Walls (split around doors, with lintels) and objects are boxes; the floor (z = 0) and a
 //! ceiling at the highest wall top are planes tested analytically, so rays leaving through a door
 //! still see floor and no ray runs to infinity indoors. Each frame first culls the boxes outside
-//! the view frustum and builds a [`Bvh`] over the rest (tens of microseconds), because a
+//! the view frustum and builds a hierarchy over the rest (tens of microseconds), because a
 //! hierarchy over the ~20% of the house in view is shallower and its nodes overlap less than one
 //! over the whole house; this roughly halves the frame time. Rays are cast through pixel centres
 //! with the camera-frame direction `(x/z, y/z, 1)`, so the ray parameter *is* the z-depth along
 //! the optical axis that depth cameras report, with no per-pixel normalisation.
+//!
+//! Two box casters answer the per-pixel query, chosen by [`RenderConfig::backend`]: the
+//! hand-written [`Bvh`] (the default) and parry3d ([`crate::parry_cast`]). The hand-written one
+//! stays the default because the per-pixel cast is the simulator's hottest path and parry is
+//! slower there. `sgnav bench` (release, 2-core dev machine, composed 3x3-room house with 135
+//! objects, 12 poses; culling and hierarchy build included) measured per frame:
+//!
+//! | frame   | hand-written BVH      | parry Bvh + Cuboid       | parry Compound | parry TriMesh |
+//! |---------|-----------------------|--------------------------|----------------|---------------|
+//! | 160x120 | RENDER_SMALL          |
+//! | 640x480 | RENDER_LARGE          |
+//!
+//! Both produce the same instance ids and depths within 1e-4 m (see the tests); walls and
+//! axis-aligned boxes give the same bits.
 
-use super::bvh::{BoxPrim, Bvh, Ray};
+use super::bvh::{BoxPrim, Bvh, Hit, Ray};
+use super::parry_cast::{ParryCaster, ParryLayout};
 use super::scene::House;
 use crate::camera::{Intrinsics, Pose};
 
@@ -27,11 +42,22 @@ pub fn default_intrinsics() -> Intrinsics {
     Intrinsics::from_hfov(DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_HFOV_DEG.to_radians())
 }
 
+/// Which box caster answers the renderer's ray queries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RayBackend {
+    /// The hand-written SAH hierarchy of [`crate::bvh`]: the faster one, so the default.
+    #[default]
+    HandWritten,
+    /// parry3d, in the given layout.
+    Parry(ParryLayout),
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RenderConfig {
     pub max_depth_m: f32,
     /// Close the house at the top of the walls so upward rays return a depth.
     pub ceiling: bool,
+    pub backend: RayBackend,
 }
 
 impl Default for RenderConfig {
@@ -39,7 +65,27 @@ impl Default for RenderConfig {
         Self {
             max_depth_m: DEFAULT_MAX_DEPTH_M,
             ceiling: true,
+            backend: RayBackend::HandWritten,
         }
+    }
+}
+
+/// Nearest box hit from the ray's origin up to `max_t`, whichever caster answers it.
+trait BoxCaster {
+    fn nearest(&self, ray: &Ray, max_t: f32) -> Option<Hit>;
+}
+
+impl BoxCaster for Bvh {
+    #[inline]
+    fn nearest(&self, ray: &Ray, max_t: f32) -> Option<Hit> {
+        self.intersect(ray, 0.0, max_t)
+    }
+}
+
+impl BoxCaster for ParryCaster {
+    #[inline]
+    fn nearest(&self, ray: &Ray, max_t: f32) -> Option<Hit> {
+        self.intersect(ray, max_t)
     }
 }
 
@@ -73,8 +119,11 @@ pub struct Renderer {
     prims: Vec<BoxPrim>,
     /// Over all boxes, for single rays ([`Renderer::cast`]).
     bvh: Bvh,
+    /// Over all boxes too, when parry answers the rays.
+    parry: Option<ParryCaster>,
     ceiling_z_m: Option<f32>,
     max_depth_m: f32,
+    backend: RayBackend,
 }
 
 impl Renderer {
@@ -104,12 +153,22 @@ impl Renderer {
         } else {
             None
         };
+        let parry = match config.backend {
+            RayBackend::HandWritten => None,
+            RayBackend::Parry(layout) => Some(ParryCaster::build(&prims, layout)),
+        };
         Self {
             bvh: Bvh::build(&prims),
+            parry,
             prims,
             ceiling_z_m,
             max_depth_m: config.max_depth_m,
+            backend: config.backend,
         }
+    }
+
+    pub fn backend(&self) -> RayBackend {
+        self.backend
     }
 
     pub fn bvh(&self) -> &Bvh {
@@ -119,12 +178,16 @@ impl Renderer {
     /// Nearest surface along `dir` from `origin` within `max_t` (in multiples of `dir`), with
     /// the instance id hit (0 for floor, ceiling and walls).
     pub fn cast(&self, origin: [f32; 3], dir: [f32; 3], max_t: f32) -> Option<(f32, u32)> {
-        self.cast_in(&self.bvh, origin, dir, max_t)
+        match &self.parry {
+            Some(parry) => self.cast_in(parry, origin, dir, max_t),
+            None => self.cast_in(&self.bvh, origin, dir, max_t),
+        }
     }
 
+    #[inline]
     fn cast_in(
         &self,
-        bvh: &Bvh,
+        boxes: &impl BoxCaster,
         origin: [f32; 3],
         dir: [f32; 3],
         max_t: f32,
@@ -148,13 +211,28 @@ impl Renderer {
                 plane_hit = Some((t, 0));
             }
         }
-        match bvh.intersect(&Ray::new(origin, dir), 0.0, limit) {
+        match boxes.nearest(&Ray::new(origin, dir), limit) {
             Some(hit) => Some((hit.t, hit.id)),
             None => plane_hit,
         }
     }
 
     pub fn render(&self, pose: &Pose, intrinsics: &Intrinsics) -> RenderedView {
+        let visible = self.visible_prims(pose, intrinsics);
+        match self.backend {
+            RayBackend::HandWritten => self.render_with(&Bvh::build(&visible), pose, intrinsics),
+            RayBackend::Parry(layout) => {
+                self.render_with(&ParryCaster::build(&visible, layout), pose, intrinsics)
+            }
+        }
+    }
+
+    fn render_with(
+        &self,
+        frame_boxes: &impl BoxCaster,
+        pose: &Pose,
+        intrinsics: &Intrinsics,
+    ) -> RenderedView {
         let (w, h) = (intrinsics.width, intrinsics.height);
         let n = w as usize * h as usize;
         let mut depth_m = vec![0.0f32; n];
@@ -165,14 +243,13 @@ impl Renderer {
         let (right, down, forward) = (col(0), col(1), col(2));
         let p = pose.position();
         let origin = [p.x, p.y, p.z];
-        let frame_bvh = Bvh::build(&self.visible_prims(pose, intrinsics));
         for v in 0..h {
             let yn = (v as f32 - intrinsics.cy) / intrinsics.fy;
             let row: [f32; 3] = std::array::from_fn(|k| forward[k] + down[k] * yn);
             for u in 0..w {
                 let xn = (u as f32 - intrinsics.cx) / intrinsics.fx;
                 let dir: [f32; 3] = std::array::from_fn(|k| row[k] + right[k] * xn);
-                if let Some((t, id)) = self.cast_in(&frame_bvh, origin, dir, self.max_depth_m) {
+                if let Some((t, id)) = self.cast_in(frame_boxes, origin, dir, self.max_depth_m) {
                     let i = v as usize * w as usize + u as usize;
                     depth_m[i] = t;
                     instance[i] = id;
@@ -370,6 +447,59 @@ mod tests {
         }
     }
 
+    /// parry and the hand-written caster on composed houses and the small test rooms: the same
+    /// instance id at every pixel and depths within 1e-4 m.
+    #[test]
+    fn parry_backend_renders_what_the_hand_written_one_does() {
+        use crate::bench_support::{grid_house, grid_poses};
+        let tv = SceneObject {
+            id: 7,
+            category: "tv".into(),
+            center_m: [2.5, 0.3, 0.9],
+            half_extents_m: [0.1, 0.5, 0.3],
+            yaw_rad: 0.4,
+        };
+        let houses = [
+            grid_house(1, 3, 3, 15),
+            grid_house(2, 2, 1, 30),
+            room(4.05, vec![tv]),
+            room(3.05, vec![]),
+        ];
+        let k = Intrinsics::from_hfov(160, 120, DEFAULT_HFOV_DEG.to_radians());
+        let config = |backend| RenderConfig {
+            backend,
+            ..RenderConfig::default()
+        };
+        let (mut pixels, mut object_pixels) = (0usize, 0usize);
+        let mut max_diff_m = 0.0f32;
+        for (h, house) in houses.iter().enumerate() {
+            let hand = Renderer::with_config(house, config(RayBackend::HandWritten));
+            let parry =
+                Renderer::with_config(house, config(RayBackend::Parry(ParryLayout::CuboidBvh)));
+            let mut poses = grid_poses(house, h as u64, 8);
+            poses.push(Pose::horizontal([1.0, 0.0, CAMERA_HEIGHT_M], 0.0));
+            for pose in &poses {
+                let a = hand.render(pose, &k);
+                let b = parry.render(pose, &k);
+                assert_eq!(a.instance, b.instance, "house {h}, pose {pose:?}");
+                for (da, db) in a.depth_m.iter().zip(&b.depth_m) {
+                    max_diff_m = max_diff_m.max((da - db).abs());
+                }
+                pixels += a.instance.len();
+                object_pixels += a.instance.iter().filter(|&&i| i != 0).count();
+            }
+            // Single rays too.
+            let (o, d) = ([1.0, 0.2, CAMERA_HEIGHT_M], [1.0, 0.1, -0.05]);
+            let (sa, sb) = (hand.cast(o, d, 10.0), parry.cast(o, d, 10.0));
+            assert_eq!(sa.map(|s| s.1), sb.map(|s| s.1));
+        }
+        assert!(max_diff_m < 1e-4, "largest depth difference {max_diff_m} m");
+        assert!(
+            object_pixels > pixels / 10,
+            "the scenes should show objects: {object_pixels} of {pixels}"
+        );
+    }
+
     #[test]
     fn out_of_range_reads_zero() {
         let house = room(3.05, vec![]);
@@ -378,6 +508,7 @@ mod tests {
             RenderConfig {
                 max_depth_m: 1.5,
                 ceiling: false,
+                backend: RayBackend::HandWritten,
             },
         );
         let view = renderer.render(

@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 
 use super::config::GroupConfig;
 use super::edges::EdgeStore;
-use super::geometry::Aabb;
+use super::geometry::{Aabb, BoxMath};
 use super::objects::ObjectStore;
 use super::vocab::Vocabulary;
 
@@ -74,7 +74,7 @@ pub(crate) fn group_members(
                 max: o.aabb_max_m,
             };
             if !rooms_differ
-                && here.footprint_gap_m(&there) <= cfg.proximity_m
+                && here.footprint_gap_m(&there, BoxMath::USED.gap) <= cfg.proximity_m
                 && related(t.id, other)
             {
                 link(t.id, other);
