@@ -120,6 +120,9 @@ fn render_section(iterations: usize) {
     }
 }
 
+/// One way of computing a box query, by its row label.
+type Variant = (&'static str, BoxMath);
+
 fn graph_section(iterations: usize) -> anyhow::Result<()> {
     let scene = graph_support::bench_scene(200, 10).map_err(|e| anyhow::anyhow!("{e}"))?;
     let boxes: Vec<([f32; 3], [f32; 3])> = scene
@@ -143,7 +146,7 @@ fn graph_section(iterations: usize) -> anyhow::Result<()> {
         ("parry Aabb ops", all(BoxImpl::Parry)),
         ("parry GJK on Cuboids", all(BoxImpl::ParryGjk)),
     );
-    let queries: [(&str, BoxQuery, Vec<(&str, BoxMath)>); 5] = [
+    let queries: [(&str, BoxQuery, Vec<Variant>); 5] = [
         (
             "relation (all parts)",
             BoxQuery::Relation,

@@ -16,7 +16,8 @@
 //!   parry's, so this one is only a benchmark entry.
 //!
 //! The renderer still uses the hand-written hierarchy by default: on the composed bench house
-//! every parry layout renders a frame more slowly (numbers in [`crate::render`]'s module doc).
+//! every parry layout renders a frame more slowly, Compound x1.9 and Bvh + Cuboid x2.1 at
+//! both 160x120 and 640x480 (numbers in [`crate::render`]'s module doc).
 //! Rays here start at their origin (`t` from 0), which is all the renderer asks for.
 
 use parry3d::bounding_volume::Aabb;
@@ -297,6 +298,10 @@ mod tests {
                     (Some(g), Some(e)) => {
                         assert!((g.t - e.t).abs() < 1e-4, "{:?}: {g:?} vs {e:?}", c.layout());
                         same_box[k] += usize::from(g.prim == e.prim);
+                        let p = &prims[e.prim as usize];
+                        if k == 0 && p.sin_yaw == 0.0 && p.cos_yaw == 1.0 {
+                            assert_eq!(g.t.to_bits(), e.t.to_bits(), "axis-aligned: same bits");
+                        }
                     }
                     (g, e) => panic!("{:?}: {g:?} vs {e:?} for {ray:?}", c.layout()),
                 }

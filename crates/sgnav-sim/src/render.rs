@@ -11,18 +11,20 @@
 //! the optical axis that depth cameras report, with no per-pixel normalisation.
 //!
 //! Two box casters answer the per-pixel query, chosen by [`RenderConfig::backend`]: the
-//! hand-written [`Bvh`] (the default) and parry3d ([`crate::parry_cast`]). The hand-written one
-//! stays the default because the per-pixel cast is the simulator's hottest path and parry is
-//! slower there. `sgnav bench` (release, 2-core dev machine, composed 3x3-room house with 135
-//! objects, 12 poses; culling and hierarchy build included) measured per frame:
+//! hand-written [`Bvh`] (the default) and parry3d ([`crate::parry_cast`]). The per-pixel cast
+//! is the simulator's hottest path and parry is about twice as slow there, so the hand-written
+//! one stays in use. `sgnav bench` (release, 2-core dev machine shared with other builds;
+//! composed 3x3-room house, 135 objects and 48 wall boxes, 12 poses; culling and hierarchy
+//! build included) measured per frame, median / p95, and parry's median ratio:
 //!
-//! | frame   | hand-written BVH      | parry Bvh + Cuboid       | parry Compound | parry TriMesh |
-//! |---------|-----------------------|--------------------------|----------------|---------------|
-//! | 160x120 | RENDER_SMALL          |
-//! | 640x480 | RENDER_LARGE          |
+//! | frame   | hand-written BVH | parry Bvh + Cuboid     | parry Compound         | parry TriMesh          |
+//! |---------|------------------|------------------------|------------------------|------------------------|
+//! | 160x120 | 2.59 / 3.61 ms   | 5.40 / 9.43 ms (x2.08) | 4.96 / 6.81 ms (x1.91) | 10.4 / 15.0 ms (x4.01) |
+//! | 640x480 | 44.5 / 74.3 ms   | 94.8 / 140 ms (x2.13)  | 87.2 / 122 ms (x1.96)  | 174 / 259 ms (x3.91)   |
 //!
-//! Both produce the same instance ids and depths within 1e-4 m (see the tests); walls and
-//! axis-aligned boxes give the same bits.
+//! On those frames the Bvh + Cuboid and Compound layouts give every pixel the same instance id
+//! as the hand-written caster and depths within 8e-6 m; the TriMesh layout differs at 0.3% of
+//! the pixels (box edges and exact ties), so it is a benchmark entry only.
 
 use super::bvh::{BoxPrim, Bvh, Hit, Ray};
 use super::parry_cast::{ParryCaster, ParryLayout};

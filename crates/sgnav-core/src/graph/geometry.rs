@@ -10,9 +10,18 @@
 //! graph's own inputs (all 19,900 pairs of the 200-object bench graph), the hand-written code
 //! where parry was slower. Release build, 2-core dev machine, one pass over all pairs:
 //!
-//! | query                         | hand-written | parry                          | used  |
-//! |-------------------------------|--------------|--------------------------------|-------|
-//! BENCH_TABLE
+//! | query (median / p95, ms)   | hand-written  | parry AABB ops         | parry GJK        | used         |
+//! |----------------------------|---------------|------------------------|------------------|--------------|
+//! | within (inside, contains)  | 0.037 / 0.046 | 0.022 / 0.024 (x0.60)  | -                | parry        |
+//! | footprint overlap area     | 0.035 / 0.036 | 0.207 / 0.229 (x5.84)  | -                | hand-written |
+//! | gap, 3D                    | 0.065 / 0.073 | 0.083 / 0.098 (x1.29)  | 4.39 / 8.0 (x68) | hand-written |
+//! | footprint gap (groups)     | 0.053 / 0.063 | 0.083 / 0.091 (x1.56)  | 3.22 / 5.9 (x61) | hand-written |
+//! | whole relation test        | 0.301 / 0.349 | 0.398 / 0.436 (x1.32)  | 4.76 / 7.5 (x16) | 0.250 / 0.297 (x0.83) |
+//!
+//! "parry AABB ops" are `Aabb::contains` on the grown box, `Aabb::intersection` of the
+//! footprints, and `distance_to_local_point` of the origin to the boxes' Minkowski difference;
+//! all three answer exactly what the hand-written code does, to the bit, so the mix in use
+//! changes no graph result.
 //!
 //! Only parry's general convex distance (GJK) gives the true gap of two boxes: parry 0.22's
 //! cuboid-cuboid `query::distance` (the same code is in 0.25) projects one support corner
