@@ -9,6 +9,7 @@
 //! So the graph depends on no reasoner, and reasoning depends on the graph. The snapshot
 //! types are in [`types`].
 
+pub mod box_bench;
 mod config;
 mod edges;
 mod geometry;
