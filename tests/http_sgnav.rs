@@ -7,6 +7,9 @@
 //! before it stops; `sgnav-no-rp` stops on sightings alone. The `fbe` runs are in
 //! `tests/http_navigation.rs`.
 
+// Test code: a failure should be loud, so unwrap, expect and panic are fine here.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod common;
 
 use common::world::{Robot, Room};
