@@ -23,8 +23,8 @@
 //! all three answer exactly what the hand-written code does, to the bit, so the mix in use
 //! changes no graph result.
 //!
-//! Only parry's general convex distance (GJK) gives the true gap of two boxes: parry 0.22's
-//! cuboid-cuboid `query::distance` (the same code is in 0.25) projects one support corner
+//! Only parry's general convex distance (GJK) gives the true gap of two boxes: parry's
+//! cuboid-cuboid `query::distance` (0.25.3) projects one support corner
 //! and overestimates the gap of boxes offset on two axes (1 m cubes 1 m apart in x and y: 2.24
 //! instead of 1.41 m), so the graph never calls it. The "resting on" test compares two face
 //! heights and a footprint fraction; parry's `contact` answers another question (the deepest

@@ -15,8 +15,10 @@ mod edges;
 mod geometry;
 mod groups;
 mod objects;
+mod room_labels;
 mod rooms;
 mod scene_graph;
+mod snapshot;
 mod spatial;
 mod subgraph;
 #[cfg(test)]
@@ -29,8 +31,9 @@ mod voxel;
 pub use config::{EdgeConfig, GraphConfig, GroupConfig, ObjectConfig, RoomConfig};
 pub use edges::{AppliedRelations, RelationBatch, RelationRequest};
 pub use objects::ObjectView;
+pub use room_labels::RoomQuestion;
 pub use rooms::RoomRegion;
-pub use scene_graph::{GraphStats, OnlineGraph, RoomQuestion, RoomView, UpdateReport};
+pub use scene_graph::{GraphStats, OnlineGraph, RoomView, UpdateReport};
 pub use subgraph::{Subgraph, subgraphs_of};
 pub use types::{
     BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,

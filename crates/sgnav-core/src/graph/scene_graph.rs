@@ -13,18 +13,16 @@ use std::time::{Duration, Instant};
 use super::GraphError;
 use super::config::GraphConfig;
 use super::edges::{AppliedRelations, Context, EdgeStore, RelationBatch, candidate_pairs};
-use super::groups::{self, Group, assign_ids, group_members};
-use super::objects::{self, ObjectStore, ObjectTrack, ObjectView, Observation};
+use super::groups::{Group, assign_ids, group_members};
+use super::objects::{ObjectStore, ObjectTrack, ObjectView, Observation};
+use super::room_labels::{RoomLabel, RoomQuestion};
 use super::rooms::{RoomMap, RoomRegion, segment_rooms};
 use super::subgraph::{Subgraph, subgraphs_of};
-use super::types::{
-    BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,
-};
+use super::types::Provenance;
 use super::vocab::{LabelKind, Vocabulary};
 use crate::geom::Intrinsics;
 use crate::mapping::OccupancyGrid;
 use crate::perception::{Frame, lift_detection};
-use sgnav_codec::Fnv1a;
 
 /// Lifted points of a room detection kept as votes; a room-type detection spans a whole
 /// view, so a few points say where it looked.
@@ -39,7 +37,7 @@ const MAX_VOTES: usize = 4096;
 const FLOOR_OBJECT_MAX_BOTTOM_M: f32 = 0.3;
 const FURNITURE_MARGIN_M: f32 = 0.0;
 /// Label of a room nobody has typed yet.
-const UNTYPED_ROOM: &str = "room";
+pub(super) const UNTYPED_ROOM: &str = "room";
 
 /// What one [`OnlineGraph::update`] did, and what it cost.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -98,62 +96,39 @@ pub struct RoomView {
 }
 
 #[derive(Debug, Clone, PartialEq)]
-struct RoomLabel {
-    label: String,
-    confidence: f32,
-    /// Signature of the object labels the reasoner was asked about, so it is asked again only
-    /// when the room's content changes.
-    asked_for: Option<u64>,
-    reasoner_answer: Option<(String, f32)>,
-    /// The label came from room detections, which win over the reasoner.
-    voted: bool,
+pub(super) struct RoomVote {
+    pub(super) xy_m: [f32; 2],
+    pub(super) room_type: String,
+    pub(super) weight: f32,
 }
 
-/// "Which room type holds these objects?" for one room, asked when the room's object labels
-/// change. Answer it with [`OnlineGraph::apply_room_answer`].
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RoomQuestion {
-    pub room_id: u32,
-    /// Signature of `labels`: an answer lands only while the room still holds these.
-    pub signature: u64,
-    /// The room's confirmed objects' labels, sorted.
-    pub labels: Vec<String>,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-struct RoomVote {
-    xy_m: [f32; 2],
-    room_type: String,
-    weight: f32,
-}
-
-fn room_node_id(id: u32) -> String {
+pub(super) fn room_node_id(id: u32) -> String {
     format!("room-{id}")
 }
 
 #[derive(Debug, Clone)]
 pub struct OnlineGraph {
-    cfg: GraphConfig,
-    vocab: Arc<Vocabulary>,
-    objects: ObjectStore,
-    edges: EdgeStore,
-    groups: Vec<Group>,
-    next_group_id: u32,
-    group_of: BTreeMap<u32, u32>,
-    rooms: Option<RoomMap>,
-    next_room_id: u32,
-    room_of: BTreeMap<u32, u32>,
-    room_labels: BTreeMap<u32, RoomLabel>,
-    votes: VecDeque<RoomVote>,
+    pub(super) cfg: GraphConfig,
+    pub(super) vocab: Arc<Vocabulary>,
+    pub(super) objects: ObjectStore,
+    pub(super) edges: EdgeStore,
+    pub(super) groups: Vec<Group>,
+    pub(super) next_group_id: u32,
+    pub(super) group_of: BTreeMap<u32, u32>,
+    pub(super) rooms: Option<RoomMap>,
+    pub(super) next_room_id: u32,
+    pub(super) room_of: BTreeMap<u32, u32>,
+    pub(super) room_labels: BTreeMap<u32, RoomLabel>,
+    pub(super) votes: VecDeque<RoomVote>,
     segmented_area_m2: Option<f32>,
-    room_type_requests: u64,
+    pub(super) room_type_requests: u64,
     /// Room questions not taken yet, and those taken whose answer is not settled, by room.
-    room_questions: BTreeMap<u32, RoomQuestion>,
+    pub(super) room_questions: BTreeMap<u32, RoomQuestion>,
     /// Which of `room_questions` have been handed out.
-    room_questions_taken: BTreeSet<u32>,
-    version: u64,
+    pub(super) room_questions_taken: BTreeSet<u32>,
+    pub(super) version: u64,
     /// Provenance recorded on edges whose relation a reasoner proposed.
-    relation_provenance: Provenance,
+    pub(super) relation_provenance: Provenance,
 }
 
 impl OnlineGraph {
@@ -395,67 +370,6 @@ impl OnlineGraph {
         Ok(report)
     }
 
-    /// Room-type questions queued since the last call (one per room whose objects changed).
-    /// Answer each with [`OnlineGraph::apply_room_answer`].
-    pub fn take_room_questions(&mut self) -> Vec<RoomQuestion> {
-        let fresh: Vec<RoomQuestion> = self
-            .room_questions
-            .iter()
-            .filter(|(id, _)| !self.room_questions_taken.contains(id))
-            .map(|(_, q)| q.clone())
-            .collect();
-        self.room_type_requests += fresh.len() as u64;
-        self.room_questions_taken
-            .extend(fresh.iter().map(|q| q.room_id));
-        fresh
-    }
-
-    /// Whether `question` still waits for a settled answer (the room's objects did not
-    /// change since it was asked).
-    pub fn room_question_open(&self, question: &RoomQuestion) -> bool {
-        self.room_questions
-            .get(&question.room_id)
-            .is_some_and(|q| q.signature == question.signature)
-    }
-
-    /// Lands a room-type answer. A `settled: false` answer (an LLM's stand-in while its
-    /// question is open) is shown but the question stays open for a later answer. Ignored
-    /// when the room's objects changed since the question (a newer one is queued). Returns
-    /// whether a label changed.
-    pub fn apply_room_answer(
-        &mut self,
-        question: &RoomQuestion,
-        answer: Option<(String, f32)>,
-        settled: bool,
-    ) -> bool {
-        if !self.room_question_open(question) {
-            return false;
-        }
-        if settled {
-            self.room_questions.remove(&question.room_id);
-            self.room_questions_taken.remove(&question.room_id);
-        }
-        let Some(label) = self.room_labels.get_mut(&question.room_id) else {
-            return false;
-        };
-        label.reasoner_answer = answer;
-        label.asked_for = settled.then_some(question.signature);
-        let before = (label.label.clone(), (label.confidence * 1000.0) as u32);
-        if !label.voted {
-            let (l, c) = label
-                .reasoner_answer
-                .clone()
-                .unwrap_or_else(|| (UNTYPED_ROOM.to_string(), 0.0));
-            label.label = l;
-            label.confidence = c.clamp(0.0, 1.0);
-        }
-        let changed = before != (label.label.clone(), (label.confidence * 1000.0) as u32);
-        if changed {
-            self.version += 1;
-        }
-        changed
-    }
-
     /// Who proposed the relations applied next (an LLM, or the embedded rules).
     pub fn set_relation_provenance(&mut self, provenance: Provenance) {
         self.relation_provenance = provenance;
@@ -534,88 +448,6 @@ impl OnlineGraph {
         }
     }
 
-    /// The graph in its public shape: rooms, groups, objects, each by id; then affiliation
-    /// edges (room → group, room → object, group → object) and object edges by id pair.
-    pub fn snapshot(&self, session_id: &str) -> SceneGraph {
-        let mut nodes = Vec::new();
-        for r in self.rooms() {
-            let h = f64::from(self.cfg.rooms.room_height_m);
-            let reg = &r.region;
-            nodes.push(GraphNode {
-                id: r.node_id,
-                kind: NodeKind::Room,
-                label: r.label,
-                confidence: f64::from(r.confidence),
-                position: [
-                    f64::from(reg.centroid_xy_m[0]),
-                    f64::from(reg.centroid_xy_m[1]),
-                    0.0,
-                ],
-                bbox: BBox3 {
-                    min: [f64::from(reg.min_xy_m[0]), f64::from(reg.min_xy_m[1]), 0.0],
-                    max: [f64::from(reg.max_xy_m[0]), f64::from(reg.max_xy_m[1]), h],
-                },
-                observations: None,
-                label_histogram: Vec::new(),
-            });
-        }
-        for g in &self.groups {
-            let members: Vec<&ObjectTrack> = g
-                .members
-                .iter()
-                .filter_map(|&m| self.objects.get(m))
-                .collect();
-            let n = members.len().max(1) as f64;
-            let mut pos = [0f64; 3];
-            let mut lo = [f64::INFINITY; 3];
-            let mut hi = [f64::NEG_INFINITY; 3];
-            let mut conf = 0.0;
-            for t in &members {
-                for (((p, l), h), ((c, a), b)) in pos
-                    .iter_mut()
-                    .zip(lo.iter_mut())
-                    .zip(hi.iter_mut())
-                    .zip(t.centroid_m.iter().zip(t.aabb_min_m).zip(t.aabb_max_m))
-                {
-                    *p += f64::from(*c) / n;
-                    *l = l.min(f64::from(a));
-                    *h = h.max(f64::from(b));
-                }
-                conf += f64::from(t.confidence()) / n;
-            }
-            nodes.push(GraphNode {
-                id: groups::node_id(g.id),
-                kind: NodeKind::Group,
-                label: g.label.clone(),
-                confidence: conf,
-                position: pos,
-                bbox: BBox3 { min: lo, max: hi },
-                observations: None,
-                label_histogram: Vec::new(),
-            });
-        }
-        for t in self.objects.confirmed() {
-            nodes.push(object_node(t));
-        }
-        let mut edges = self.affiliation_edges();
-        for e in self.edges.edges() {
-            edges.push(GraphEdge {
-                source: objects::node_id(e.source),
-                target: objects::node_id(e.target),
-                kind: e.kind,
-                relation: e.relation.clone(),
-                range: e.range,
-                provenance: e.provenance,
-            });
-        }
-        SceneGraph {
-            session_id: session_id.to_string(),
-            version: self.version,
-            nodes,
-            edges,
-        }
-    }
-
     /// One subgraph per confirmed object, in id order.
     pub fn subgraphs(&self) -> Vec<Subgraph> {
         subgraphs_of(&self.snapshot(""))
@@ -673,43 +505,12 @@ impl OnlineGraph {
         }
     }
 
-    fn objects_in_room(&self, room: u32) -> Vec<u32> {
+    pub(super) fn objects_in_room(&self, room: u32) -> Vec<u32> {
         self.room_of
             .iter()
             .filter(|(_, r)| **r == room)
             .map(|(o, _)| *o)
             .collect()
-    }
-
-    fn affiliation_edges(&self) -> Vec<GraphEdge> {
-        let edge = |source: String, target: String| GraphEdge {
-            source,
-            target,
-            kind: EdgeKind::Affiliation,
-            relation: "contains".to_string(),
-            range: EdgeRange::Short,
-            provenance: Provenance::Rule,
-        };
-        let mut out = Vec::new();
-        if let Some(map) = &self.rooms {
-            for r in map.rooms() {
-                for g in &self.groups {
-                    let all_in = g.members.iter().all(|m| self.room_of.get(m) == Some(&r.id));
-                    if all_in {
-                        out.push(edge(room_node_id(r.id), groups::node_id(g.id)));
-                    }
-                }
-                for o in self.objects_in_room(r.id) {
-                    out.push(edge(room_node_id(r.id), objects::node_id(o)));
-                }
-            }
-        }
-        for g in &self.groups {
-            for &m in &g.members {
-                out.push(edge(groups::node_id(g.id), objects::node_id(m)));
-            }
-        }
-        out
     }
 
     fn judge(&mut self, pairs: &BTreeSet<(u32, u32)>) -> bool {
@@ -796,120 +597,6 @@ impl OnlineGraph {
             .collect();
         self.groups = groups;
         true
-    }
-
-    /// Room types: explicit room detections win (summed score per type, confidence its share);
-    /// otherwise the reasoner's answer for the room's object labels. A room whose labels
-    /// changed since its last settled answer gets a [`RoomQuestion`]; until it is answered the
-    /// room keeps its previous answer. Returns whether any label changed.
-    fn refresh_room_labels(&mut self) -> bool {
-        let Some(map) = &self.rooms else {
-            return false;
-        };
-        let mut tallies: BTreeMap<u32, BTreeMap<String, f32>> = BTreeMap::new();
-        for v in &self.votes {
-            if let Some(room) = map.room_at(v.xy_m) {
-                *tallies
-                    .entry(room)
-                    .or_default()
-                    .entry(v.room_type.clone())
-                    .or_default() += v.weight;
-            }
-        }
-        let mut labels: BTreeMap<u32, RoomLabel> = BTreeMap::new();
-        let mut questions: BTreeMap<u32, RoomQuestion> = BTreeMap::new();
-        for r in map.rooms() {
-            let mut content: Vec<String> = self
-                .objects_in_room(r.id)
-                .iter()
-                .filter_map(|&o| self.objects.get(o).map(|t| t.label.clone()))
-                .collect();
-            content.sort();
-            let mut h = Fnv1a::default();
-            content.iter().for_each(|l| h.field(l));
-            let sig = h.finish();
-            let previous = self.room_labels.get(&r.id);
-            let reasoner_answer = match previous {
-                Some(p) if p.asked_for == Some(sig) => p.reasoner_answer.clone(),
-                _ if content.is_empty() => None,
-                _ => {
-                    questions.insert(
-                        r.id,
-                        RoomQuestion {
-                            room_id: r.id,
-                            signature: sig,
-                            labels: content.clone(),
-                        },
-                    );
-                    previous.and_then(|p| p.reasoner_answer.clone())
-                }
-            };
-            let asked_for = previous
-                .and_then(|p| p.asked_for)
-                .filter(|&a| a == sig && !content.is_empty());
-            let voted = tallies.get(&r.id).and_then(|t| {
-                let total: f32 = t.values().sum();
-                t.iter()
-                    .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(a.0)))
-                    .map(|(label, w)| (label.clone(), if total > 0.0 { w / total } else { 0.0 }))
-            });
-            let is_voted = voted.is_some();
-            let (label, confidence) = voted
-                .or_else(|| reasoner_answer.clone())
-                .unwrap_or_else(|| (UNTYPED_ROOM.to_string(), 0.0));
-            labels.insert(
-                r.id,
-                RoomLabel {
-                    label,
-                    confidence: confidence.clamp(0.0, 1.0),
-                    asked_for,
-                    reasoner_answer,
-                    voted: is_voted,
-                },
-            );
-        }
-        // A question already handed out for the same content stays handed out.
-        let taken: BTreeSet<u32> = questions
-            .iter()
-            .filter(|(id, q)| {
-                self.room_questions_taken.contains(id)
-                    && self
-                        .room_questions
-                        .get(id)
-                        .is_some_and(|old| old.signature == q.signature)
-            })
-            .map(|(id, _)| *id)
-            .collect();
-        self.room_questions = questions;
-        self.room_questions_taken = taken;
-        let shown = |m: &BTreeMap<u32, RoomLabel>| -> Vec<(u32, String, u32)> {
-            m.iter()
-                .map(|(id, l)| (*id, l.label.clone(), (l.confidence * 1000.0) as u32))
-                .collect()
-        };
-        let changed = shown(&labels) != shown(&self.room_labels);
-        self.room_labels = labels;
-        changed
-    }
-}
-
-fn object_node(t: &ObjectTrack) -> GraphNode {
-    GraphNode {
-        id: t.node_id(),
-        kind: NodeKind::Object,
-        label: t.label.clone(),
-        confidence: f64::from(t.confidence()),
-        position: t.centroid_m.map(f64::from),
-        bbox: BBox3 {
-            min: t.aabb_min_m.map(f64::from),
-            max: t.aabb_max_m.map(f64::from),
-        },
-        observations: Some(t.observations),
-        label_histogram: t
-            .label_histogram()
-            .into_iter()
-            .map(|(label, count)| LabelCount { label, count })
-            .collect(),
     }
 }
 
