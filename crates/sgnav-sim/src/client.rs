@@ -4,7 +4,9 @@
 
 use serde::{Deserialize, Serialize};
 use sgnav_client::codec::Rle;
-use sgnav_client::wire::{CameraRequest, CreateSessionRequest, Decision, NodeKind, OptionsRequest};
+use sgnav_client::wire::{
+    CameraRequest, CreateSessionRequest, Decision, OptionsRequest, SceneGraph,
+};
 use sgnav_client::{
     Client, ClientError, EncodedImage, FrameChannel, OutgoingDetection, OutgoingFrame,
 };
@@ -147,9 +149,6 @@ pub struct ReasonerTraffic {
     pub uncached_protocol_requests: u64,
 }
 
-/// Graph nodes as `(kind, label, position)`.
-pub type GraphNodes = Vec<(String, String, [f64; 3])>;
-
 #[derive(Clone)]
 pub struct NavClient {
     client: Client,
@@ -205,20 +204,9 @@ impl NavClient {
         self.client.map_png(id).await
     }
 
-    /// The session's scene graph nodes as `(kind, label, position)`.
-    pub async fn graph_nodes(&self, id: &str) -> Result<GraphNodes, ClientError> {
-        let g = self.client.graph(id).await?;
-        Ok(g.nodes
-            .into_iter()
-            .map(|n| {
-                let kind = match n.kind {
-                    NodeKind::Object => "object",
-                    NodeKind::Group => "group",
-                    NodeKind::Room => "room",
-                };
-                (kind.to_string(), n.label, n.position)
-            })
-            .collect())
+    /// The session's scene graph, as the contract serves it.
+    pub async fn graph(&self, id: &str) -> Result<SceneGraph, ClientError> {
+        self.client.graph(id).await
     }
 
     pub async fn channel(&self, id: &str) -> Result<EpisodeChannel, ClientError> {

@@ -28,6 +28,7 @@ pub mod render;
 pub mod report;
 pub mod runner;
 pub mod scene;
+pub mod seed_report;
 
 pub use grid::GroundTruthGrid;
 pub use scene::{DoorGap, House, OrientedBox, Room, SceneError, SceneFile, SceneObject, Wall};

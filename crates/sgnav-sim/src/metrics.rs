@@ -208,7 +208,7 @@ pub struct SeedSummary {
 }
 
 /// The metrics summarised over seeds, in the order reports print them.
-pub const SEED_METRICS: [&str; 11] = [
+pub const SEED_METRICS: [&str; 12] = [
     "sr",
     "spl",
     "soft_spl",
@@ -220,6 +220,7 @@ pub const SEED_METRICS: [&str; 11] = [
     "sr_given_seen",
     "mean_steps",
     "collisions",
+    "goal_seen_episodes",
 ];
 
 fn metric(a: &Aggregate, name: &str) -> f64 {
@@ -237,6 +238,7 @@ fn metric(a: &Aggregate, name: &str) -> f64 {
         "sr_given_seen" => a.sr_given_seen,
         "mean_steps" => a.mean_steps,
         "collisions" => f64::from(a.collisions),
+        "goal_seen_episodes" => f64::from(a.goal_seen_episodes),
         _ => f64::NAN,
     }
 }

@@ -4,7 +4,7 @@
 
 use super::agent::Agent;
 use super::client::{
-    Answer, DetectionPayload, EpisodeChannel, FramePayload, GraphNodes, NavClient, SessionParams,
+    Answer, DetectionPayload, EpisodeChannel, FramePayload, NavClient, SessionParams,
 };
 use super::detector::{DetectionKind, DetectorConfig, NoisyDetector, add_depth_noise};
 use super::episode::{Episode, HouseEnv};
@@ -13,6 +13,7 @@ use crate::camera::Intrinsics;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sgnav_client::codec::{encode_f32_m, encode_rle};
+use sgnav_client::wire::SceneGraph;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -224,7 +225,7 @@ pub async fn run_episode(
         .map(|(r, _)| r)
 }
 
-/// Plays one episode; with `want_graph`, also returns the service's final graph nodes.
+/// Plays one episode; with `want_graph`, also returns the service's final scene graph.
 pub(crate) async fn run_episode_with(
     client: &NavClient,
     env: Arc<HouseEnv>,
@@ -232,7 +233,7 @@ pub(crate) async fn run_episode_with(
     policy: &str,
     sim: &Arc<EpisodeSettings>,
     want_graph: bool,
-) -> anyhow::Result<(EpisodeResult, Option<GraphNodes>)> {
+) -> anyhow::Result<(EpisodeResult, Option<SceneGraph>)> {
     let id = client
         .create_session(&SessionParams {
             goal: &ep.goal,
@@ -312,7 +313,7 @@ pub(crate) async fn run_episode_with(
         }
     }
     let graph = if want_graph {
-        Some(client.graph_nodes(&id).await?)
+        Some(client.graph(&id).await?)
     } else {
         None
     };

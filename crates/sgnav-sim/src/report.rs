@@ -4,10 +4,8 @@
 
 use super::detector::DetectorConfig;
 use super::episode::{Episode, HouseEnv, SUCCESS_RULE};
-use super::metrics::{
-    Aggregate, EpisodeResult, RejectionRecord, SEED_METRICS, aggregate, summarise_seeds,
-};
-use super::runner::{RunConfig, SimArgs};
+use super::metrics::{Aggregate, EpisodeResult, RejectionRecord, aggregate};
+use super::runner::RunConfig;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -180,114 +178,6 @@ pub fn detector_md(profile: &str, d: &DetectorConfig) -> String {
         d.burst_frames,
         d.burst_rate,
     )
-}
-
-#[derive(Serialize)]
-struct SeedResults<'a> {
-    suite: super::runner::Suite,
-    seeds: Vec<u64>,
-    policies: &'a [String],
-    success_rule: &'a str,
-    detector_profile: &'a str,
-    detector: &'a DetectorConfig,
-    spread: &'static str,
-    summary: Vec<super::metrics::SeedSummary>,
-    per_seed: Vec<SeedAggregates<'a>>,
-}
-
-#[derive(Serialize)]
-struct SeedAggregates<'a> {
-    seed: u64,
-    aggregates: &'a [Aggregate],
-}
-
-/// `results.json` and `summary.md` over all seeds of a multi-seed run (each seed's own
-/// outputs are in `seed_N/`); returns the Markdown.
-pub fn write_seed_summary(
-    dir: &Path,
-    args: &SimArgs,
-    detector: &DetectorConfig,
-    per_seed: &[(u64, Vec<Aggregate>)],
-    wall_s: f64,
-) -> anyhow::Result<String> {
-    std::fs::create_dir_all(dir)?;
-    let summary = summarise_seeds(&args.policies, per_seed);
-    let seeds: Vec<u64> = per_seed.iter().map(|(s, _)| *s).collect();
-    let results = SeedResults {
-        suite: args.suite,
-        seeds: seeds.clone(),
-        policies: &args.policies,
-        success_rule: SUCCESS_RULE,
-        detector_profile: args.detector_profile.as_str(),
-        detector,
-        spread: "sd: sample standard deviation over seeds; min and max over seeds",
-        summary: summary.clone(),
-        per_seed: per_seed
-            .iter()
-            .map(|(seed, aggregates)| SeedAggregates {
-                seed: *seed,
-                aggregates,
-            })
-            .collect(),
-    };
-    std::fs::write(
-        dir.join("results.json"),
-        serde_json::to_string_pretty(&results)?,
-    )?;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "## sgnav sim: {:?} suite, seeds {:?}, detector profile `{}`, {}x{} camera\n",
-        args.suite,
-        seeds,
-        args.detector_profile.as_str(),
-        args.width,
-        args.height
-    );
-    let _ = writeln!(
-        s,
-        "Mean ± sample standard deviation over {} seeds ({} episodes per policy per seed).\n",
-        seeds.len(),
-        summary
-            .first()
-            .and_then(|p| p.episodes_per_seed.first())
-            .copied()
-            .unwrap_or(0)
-    );
-    let names = [
-        "SR",
-        "SPL",
-        "SoftSPL",
-        "SR (straight line)",
-        "FP stops",
-        "true goals rejected",
-        "true-goal rejection rate",
-        "steps to goal seen",
-        "SR given seen",
-        "steps",
-        "collisions",
-    ];
-    let _ = writeln!(s, "| policy | {} |", names.join(" | "));
-    let _ = writeln!(s, "|---|{}", "---|".repeat(names.len()));
-    for p in &summary {
-        let cells: Vec<String> = SEED_METRICS
-            .iter()
-            .map(|m| match p.metrics.get(*m) {
-                Some(v) if v.mean.abs() >= 10.0 => format!("{:.1} ± {:.1}", v.mean, v.sd),
-                Some(v) => format!("{:.3} ± {:.3}", v.mean, v.sd),
-                None => "-".to_string(),
-            })
-            .collect();
-        let _ = writeln!(s, "| {} | {} |", p.policy, cells.join(" | "));
-    }
-    let _ = writeln!(
-        s,
-        "\nSuccess: {SUCCESS_RULE}.\n\n{}\n\nWall time {:.0} s.",
-        detector_md(args.detector_profile.as_str(), detector),
-        wall_s
-    );
-    std::fs::write(dir.join("summary.md"), &s)?;
-    Ok(s)
 }
 
 pub fn results_json(config: &RunConfig, results: &[EpisodeResult]) -> anyhow::Result<String> {

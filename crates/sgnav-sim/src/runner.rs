@@ -122,6 +122,9 @@ pub struct SimArgs {
     pub llm: LlmEndpointArgs,
     #[arg(long)]
     pub quiet: bool,
+    /// Run nothing: rebuild `--out`'s multi-seed report from its `seed_N/results.json`.
+    #[arg(long)]
+    pub summarize_only: bool,
 }
 
 /// One OpenAI-compatible endpoint named on the command line (`sgnav sim`, `sgnav bench`).
@@ -358,6 +361,10 @@ async fn prepare(args: &SimArgs, seed: u64) -> anyhow::Result<(Suites, String)> 
 }
 
 pub async fn run(args: SimArgs, launcher: Option<Launcher>) -> anyhow::Result<()> {
+    if args.summarize_only {
+        println!("{}", super::seed_report::resummarize(&args.out)?);
+        return Ok(());
+    }
     check_policies(&args.policies)?;
     if args.concurrency == 0 {
         anyhow::bail!("--concurrency must be at least 1");
@@ -461,13 +468,16 @@ pub async fn run(args: SimArgs, launcher: Option<Launcher>) -> anyhow::Result<()
         return Ok(());
     }
     let summary = if seeds.len() > 1 {
-        report::write_seed_summary(
-            &args.out,
-            &args,
-            &detector,
-            &per_seed,
-            started.elapsed().as_secs_f64(),
-        )?
+        let run = super::seed_report::SeedRun {
+            suite: args.suite,
+            policies: args.policies.clone(),
+            detector_profile: args.detector_profile.as_str().to_string(),
+            detector: detector.clone(),
+            width: args.width,
+            height: args.height,
+        };
+        let wall_s = started.elapsed().as_secs_f64();
+        super::seed_report::write_seed_summary(&args.out, &run, &per_seed, Some(wall_s))?
     } else {
         last_summary
     };

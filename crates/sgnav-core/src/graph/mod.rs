@@ -30,7 +30,7 @@ mod voxel;
 
 pub use config::{EdgeConfig, GraphConfig, GroupConfig, ObjectConfig, RoomConfig};
 pub use edges::{AppliedRelations, RelationBatch, RelationRequest};
-pub use objects::ObjectView;
+pub use objects::{LabelSeen, ObjectView};
 pub use room_labels::RoomQuestion;
 pub use rooms::RoomRegion;
 pub use scene_graph::{GraphStats, OnlineGraph, RoomView, UpdateReport};

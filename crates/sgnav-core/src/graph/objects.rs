@@ -35,6 +35,35 @@ pub struct ObjectView {
     pub last_step: u64,
     pub room: Option<u32>,
     pub group: Option<u32>,
+    /// Every label the object was detected as, with how often, the last step and that
+    /// detection's score: what re-perception reads to tell a steady goal from a look-alike.
+    pub labels: Vec<LabelSeen>,
+}
+
+/// How one label was seen on an object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelSeen {
+    pub label: String,
+    pub count: u32,
+    pub last_step: u64,
+    pub last_score: f32,
+}
+
+impl ObjectView {
+    /// The score of this object's detection as `label` at `step`, if it was detected so then.
+    pub fn seen_as_at(&self, label: &str, step: u64) -> Option<f32> {
+        self.labels
+            .iter()
+            .find(|l| l.label == label && l.last_step == step)
+            .map(|l| l.last_score)
+    }
+
+    /// Whether it was detected at `step` with a label other than `label`.
+    pub fn seen_otherwise_at(&self, label: &str, step: u64) -> bool {
+        self.labels
+            .iter()
+            .any(|l| l.label != label && l.last_step == step)
+    }
 }
 
 /// One detection, lifted and cleaned, ready for association.
@@ -85,6 +114,8 @@ impl Observation {
 struct LabelStat {
     count: u32,
     score_sum: f32,
+    last_step: u64,
+    last_score: f32,
 }
 
 impl ObjectTrack {
@@ -155,6 +186,16 @@ impl ObjectTrack {
             last_step: self.last_step,
             room,
             group,
+            labels: self
+                .labels
+                .iter()
+                .map(|(label, s)| LabelSeen {
+                    label: label.clone(),
+                    count: s.count,
+                    last_step: s.last_step,
+                    last_score: s.last_score,
+                })
+                .collect(),
         }
     }
 
@@ -333,6 +374,8 @@ impl ObjectStore {
             LabelStat {
                 count: 1,
                 score_sum: obs.score,
+                last_step: step,
+                last_score: obs.score,
             },
         );
         let (lo, hi) = obs.bounds.aabb_m(cfg.voxel_m);
@@ -378,6 +421,15 @@ impl ObjectStore {
         let stat = t.labels.entry(obs.label).or_default();
         stat.count += 1;
         stat.score_sum += obs.score;
+        if step >= stat.last_step {
+            // Two detections of one frame: the better one speaks for the frame.
+            stat.last_score = if step == stat.last_step && stat.count > 1 {
+                stat.last_score.max(obs.score)
+            } else {
+                obs.score
+            };
+            stat.last_step = step;
+        }
         t.detections += 1;
         t.score_sum += obs.score;
         if t.frames.last() != Some(&frame_id) {
