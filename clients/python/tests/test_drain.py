@@ -3,8 +3,10 @@
 How the server behaves (observed, and what these tests pin down): on SIGTERM it
 marks itself draining and closes its listener at once, so new connections are
 refused; requests on connections that are already open and still busy keep being
-served for up to ``server.shutdown_grace_s``. A frame in flight is answered normally;
-requests that reach a handler after the drain began get 503 ``draining`` (gRPC
+served for up to ``server.shutdown_grace_s``. A frame already handed to its actor is
+answered normally; a frame admitted before the drain (``100 Continue`` sent) whose body
+arrives after it has not started and is refused, and requests that reach a handler
+after the drain began get 503 ``draining`` (gRPC
 ``UNAVAILABLE`` with ``sgnav-problem-type``), which the client raises as
 ``DrainingError``; once the busy connections are done, only connection errors are
 left (``SgnavConnectionError``). Over HTTP/1 a request whose headers arrived before
@@ -31,7 +33,7 @@ import requests.adapters
 from requests.structures import CaseInsensitiveDict
 
 from _support import CAMERA, LOOK_X, STALL_LABEL, HeldRequest, Server, flat_depth, hold_frame
-from sgnav_client import Client, Decision, DrainingError, RetryPolicy, SgnavConnectionError
+from sgnav_client import Client, DrainingError, RetryPolicy, SgnavConnectionError
 from test_retries import Background
 
 FAST = RetryPolicy(max_attempts=2, backoff_initial_s=0.01)
@@ -77,7 +79,9 @@ def test_http_drain(draining_server: Server) -> None:
     late_http.mount("http://", held)
     with Client(srv.url, retry=FAST) as c, Client(srv.url, retry=FAST, http_session=late_http) as late:
         s = c.session("a bed", CAMERA)
-        in_flight = hold_frame(srv.url, s.session_id, 1)  # admitted before the drain
+        in_flight = Background(s, STALL_LABEL)  # handed to its actor before the drain
+        srv.wait_decoded(1)
+        admitted = hold_frame(srv.url, s.session_id, 2)  # admitted, body not yet sent
         opening: dict[str, BaseException] = {}
 
         def open_late() -> None:
@@ -98,8 +102,9 @@ def test_http_drain(draining_server: Server) -> None:
         assert isinstance(error, DrainingError), repr(error)
         assert (error.status, error.type) == (503, "urn:sgnav:problem:draining")
         assert error.retry_after_s == 1.0
-        status, _, _, body = in_flight.release()
-        assert status == 200 and Decision.from_json(json.loads(body)).seq == 1, "the frame in flight is answered"
+        status, _, _, body = admitted.release()
+        assert status == 503 and json.loads(body)["type"] == "urn:sgnav:problem:draining", "admitted, not started"
+        assert in_flight.join().seq == 1, "the frame in flight is answered"
         with pytest.raises(SgnavConnectionError):
             s.step(flat_depth(), LOOK_X)
     assert srv.proc.wait(timeout=30) == 0
