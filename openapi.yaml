@@ -533,14 +533,24 @@ components:
         reason: { type: string }
     SubgraphExplanation:
       type: object
-      required: [center, nodes, edges, distance_m, reason, provenance]
+      required: [center, nodes, edges, distance_m, reason, steps, provenance]
       properties:
         center: { type: string }
         nodes: { type: array, items: { type: string } }
         edges: { type: array, items: { type: string } }
         distance_m: { type: number }
         reason: { type: string }
+        steps:
+          type: array
+          description: The chain of thought's questions and answers, in order (the four steps of the paper's chain)
+          items: { $ref: '#/components/schemas/ReasoningStep' }
         provenance: { type: string, enum: [llm, rule], description: 'Who answered the chain of thought; rule also while the embedded reasoner stands in for an LLM answer not back yet' }
+    ReasoningStep:
+      type: object
+      required: [question, answer]
+      properties:
+        question: { type: string }
+        answer: { type: string }
     Explanation:
       type: object
       required: [summary, subgraphs]
@@ -563,12 +573,13 @@ components:
     GoalRejection:
       type: object
       description: A goal candidate the navigator gave up on at this frame
-      required: [node_id, label, position, reason]
+      required: [node_id, label, position, reason, cause]
       properties:
         node_id: { type: string }
         label: { type: string }
         position: { $ref: '#/components/schemas/Point2' }
         reason: { type: string }
+        cause: { type: string, enum: [verification, unreachable], description: 'verification: the evidence did not make it credible (re-perception, sightings, misses where it should have been seen); unreachable: the approach made no progress' }
     Timings:
       type: object
       required: [decode, map, graph, reason, plan, total]

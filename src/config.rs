@@ -100,6 +100,11 @@ pub struct NavigationConfig {
     /// Re-perception (policy `sgnav`): credibility S_thres needed within N_max observations.
     pub credibility_threshold: f64,
     pub max_verify_observations: u32,
+    /// Re-perception (policy `sgnav`): distinct views (k) a candidate needs besides S_thres.
+    pub reperception_min_views: u32,
+    /// Weight w of the travel term in the scene-graph frontier utility
+    /// U = P_fro / max P_fro + w · T(d); 0 ranks by the paper's P_fro alone.
+    pub frontier_travel_weight: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -186,6 +191,8 @@ impl Default for NavigationConfig {
             goal_min_score: 0.3,
             credibility_threshold: 0.8,
             max_verify_observations: 10,
+            reperception_min_views: 3,
+            frontier_travel_weight: 0.5,
         }
     }
 }
@@ -278,6 +285,12 @@ impl Config {
             "perception.detection_max_depth_m",
             self.perception.detection_max_depth_m,
         );
+        let w = self.navigation.frontier_travel_weight;
+        if !(w.is_finite() && w >= 0.0) {
+            bad.push(format!(
+                "navigation.frontier_travel_weight must be >= 0, got {w}"
+            ));
+        }
         if !(self.map.min_depth_m.is_finite() && self.map.min_depth_m >= 0.0) {
             bad.push(format!(
                 "map.min_depth_m must be >= 0, got {}",
@@ -310,6 +323,9 @@ impl Config {
         }
         if self.server.max_body_bytes < 1024 {
             bad.push("server.max_body_bytes must be at least 1024".to_string());
+        }
+        if self.navigation.reperception_min_views == 0 {
+            bad.push("navigation.reperception_min_views must be at least 1".to_string());
         }
         if self.navigation.max_verify_observations == 0 {
             bad.push("navigation.max_verify_observations must be at least 1".to_string());

@@ -62,6 +62,11 @@ pub fn decision(d: nav::Decision) -> wire::Decision {
                     edges: s.edges,
                     distance_m: s.distance_m,
                     reason: s.reason,
+                    steps: s
+                        .steps
+                        .into_iter()
+                        .map(|(question, answer)| wire::ReasoningStep { question, answer })
+                        .collect(),
                     provenance: s.provenance,
                 })
                 .collect(),
@@ -83,6 +88,7 @@ pub fn decision(d: nav::Decision) -> wire::Decision {
                 label: r.label,
                 position: r.position,
                 reason: r.reason,
+                cause: r.cause.as_str().to_string(),
             })
             .collect(),
         frontiers: d

@@ -52,6 +52,12 @@ async fn run_to_the_bed(policy: &str) -> (Run, Value, Room) {
     (run, graph, room)
 }
 
+/// The authors' travel term, T(d) = 2 · (1 − (clip(d, 0, 11.6) − 1.6) / 10), written out
+/// again here as the reference the service's utility is checked against.
+fn travel_term(distance_m: f64) -> f64 {
+    2.0 * (1.0 - (distance_m.clamp(0.0, 11.6) - 1.6) / 10.0)
+}
+
 fn num(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
 }
@@ -82,16 +88,21 @@ fn assert_scene_graph_navigation(policy: &str, run: &Run, graph: &Value, room: &
             .expect("target among the frontiers");
         assert_eq!(num(&chosen["score"]), best, "{policy}: {d}");
         assert!(best > 0.0, "{policy}: {d}");
-        // Distance-only policies score 1 / distance, so score × distance is the same for
-        // every frontier; here the subgraphs near each frontier weigh in.
-        let weights: Vec<f64> = frontiers
+        // The utility is P_fro / max P_fro + w · T(d) (w = 0.5 by default): take the travel
+        // term away and what is left is the scene graph's part, which must tell some
+        // frontiers apart (a distance-only ranking would leave nothing).
+        let graph_part: Vec<f64> = frontiers
             .iter()
-            .map(|f| num(&f["score"]) * num(&f["distance_m"]))
+            .map(|f| num(&f["score"]) - 0.5 * travel_term(num(&f["distance_m"])))
             .collect();
-        let (lo, hi) = weights
+        let (lo, hi) = graph_part
             .iter()
             .fold((f64::MAX, f64::MIN), |(lo, hi), &w| (lo.min(w), hi.max(w)));
-        if frontiers.len() >= 2 && hi > 1.5 * lo {
+        assert!(
+            hi <= 1.0 + 1e-4 && lo >= -1e-4,
+            "{policy}: normalised P_fro: {graph_part:?}"
+        );
+        if frontiers.len() >= 2 && hi - lo > 0.1 {
             scored_by_more_than_distance = true;
         }
         let summary = d["explanation"]["summary"].as_str().unwrap_or("");

@@ -10,7 +10,7 @@ use crate::llm::{LlmPool, Priority, Query, Reply, SubgraphText, Ticket};
 use sgnav_core::graph::{Provenance, Subgraph};
 use sgnav_core::reasoning::EmbeddedReasoner;
 use sgnav_core::reasoning::sgnav::{clamp_distance_m, describe_edges, table_chain_of_thought};
-use sgnav_core::reasoning::{CotAnswer, Judged, Reasoner};
+use sgnav_core::reasoning::{CotAnswer, CotStep, Judged, Reasoner};
 use sgnav_core::vocab::canonical_relation;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -258,12 +258,35 @@ impl LlmReasoner {
             Step::Failed | Step::Ready(_) => return None,
             Step::Pending => return None,
         };
+        let steps = vec![
+            CotStep {
+                question: format!("Predict the most likely distance between {object} and {goal}."),
+                answer: format!("{d1:.1} m: {reason1}"),
+            },
+            CotStep {
+                question: format!(
+                    "Ask questions about the {object} and {goal} for predicting their distance."
+                ),
+                answer: question.clone(),
+            },
+            CotStep {
+                question: format!("Given the subgraph's nodes and edges, answer: {question}"),
+                answer: answer.clone(),
+            },
+            CotStep {
+                question: format!(
+                    "Based on the above conversation, determine the most likely distance between this subgraph and {goal}."
+                ),
+                answer: format!("{d4:.1} m: {reason4}"),
+            },
+        ];
         Some(CotAnswer {
             distance_m: clamp_distance_m(d4),
             reason: format!(
                 "(1) a {goal} is about {d1:.1} m from a {object}: {reason1} (2) asked: \
                  {question} (3) answered: {answer} (4) {d4:.1} m: {reason4}"
             ),
+            steps,
         })
     }
 }

@@ -139,6 +139,8 @@ impl SessionSpec {
             goal_min_score: n.goal_min_score as f32,
             credibility_threshold: n.credibility_threshold as f32,
             max_verify_observations: n.max_verify_observations,
+            reperception_min_views: n.reperception_min_views,
+            frontier_travel_weight: n.frontier_travel_weight as f32,
             graph: cfg.graph.clone(),
         }
     }

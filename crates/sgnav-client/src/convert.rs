@@ -8,8 +8,8 @@ use crate::wire::{
     Action, AgentRequest, AgentSpec, BBox3, CameraRequest, CameraSpec, CreateSessionRequest,
     Decision, EdgeKind, EdgeRange, Explanation, FrontierInfo, GoalCandidate, GoalRejection,
     GraphEdge, GraphNode, LabelCount, Mode, NodeKind, OptionsRequest, OptionsSpec, Problem,
-    Provenance, ReasoningStats, SceneGraph, SessionInfo, SessionState, SubgraphExplanation, Target,
-    TargetKind, Timings,
+    Provenance, ReasoningStats, ReasoningStep, SceneGraph, SessionInfo, SessionState,
+    SubgraphExplanation, Target, TargetKind, Timings,
 };
 
 /// A message that does not hold a valid wire value.
@@ -92,6 +92,14 @@ pub fn decision_to_pb(d: &Decision) -> pb::Decision {
                     edges: s.edges.clone(),
                     distance_m: s.distance_m,
                     reason: s.reason.clone(),
+                    steps: s
+                        .steps
+                        .iter()
+                        .map(|st| pb::ReasoningStep {
+                            question: st.question.clone(),
+                            answer: st.answer.clone(),
+                        })
+                        .collect(),
                     provenance: s.provenance.clone(),
                 })
                 .collect(),
@@ -113,6 +121,7 @@ pub fn decision_to_pb(d: &Decision) -> pb::Decision {
                 label: r.label.clone(),
                 position: Some(point2(r.position)),
                 reason: r.reason.clone(),
+                cause: r.cause.clone(),
             })
             .collect(),
         timings_ms: Some(pb::Timings {
@@ -167,6 +176,14 @@ pub fn decision_from_pb(d: pb::Decision) -> Result<Decision, ConvertError> {
                     edges: s.edges,
                     distance_m: s.distance_m,
                     reason: s.reason,
+                    steps: s
+                        .steps
+                        .into_iter()
+                        .map(|st| ReasoningStep {
+                            question: st.question,
+                            answer: st.answer,
+                        })
+                        .collect(),
                     provenance: s.provenance,
                 })
                 .collect(),
@@ -188,6 +205,7 @@ pub fn decision_from_pb(d: pb::Decision) -> Result<Decision, ConvertError> {
                 label: r.label,
                 position: from_point2(r.position),
                 reason: r.reason,
+                cause: r.cause,
             })
             .collect(),
         frontiers: d

@@ -160,6 +160,10 @@ fn decision() -> Decision {
                 edges: vec!["pillow on bed".into()],
                 distance_m: 0.5,
                 reason: "pillows lie on beds".into(),
+                steps: vec![ReasoningStep {
+                    question: "How far is a bed from a pillow, usually?".into(),
+                    answer: "about 0.5 m".into(),
+                }],
                 provenance: "rule".into(),
             }],
         },
@@ -177,6 +181,7 @@ fn decision() -> Decision {
             label: "bed".into(),
             position: [4.0, 1.0],
             reason: "credibility 0.20 below 0.80 after 10 observations".into(),
+            cause: "verification".into(),
         }],
         frontiers: vec![FrontierInfo {
             id: 4,

@@ -42,6 +42,16 @@ impl Intrinsics {
     pub fn back_project(&self, u: f32, v: f32, z_m: f32) -> Point3<f32> {
         Point3::from(self.ray(u, v) * z_m)
     }
+
+    /// Pixel (u, v) where camera-frame point `p` appears, or `None` behind the camera. The
+    /// pixel may lie outside the image; callers check the bounds they need.
+    #[inline]
+    pub fn project(&self, p: &Point3<f32>) -> Option<[f32; 2]> {
+        if p.z <= f32::EPSILON {
+            return None;
+        }
+        Some([self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy])
+    }
 }
 
 /// Camera-to-world rigid transform.
@@ -95,6 +105,12 @@ impl Pose {
     #[inline]
     pub fn to_world(&self, p: &Point3<f32>) -> Point3<f32> {
         self.iso * p
+    }
+
+    /// World-frame point to camera frame.
+    #[inline]
+    pub fn to_camera(&self, p: &Point3<f32>) -> Point3<f32> {
+        self.iso.inverse_transform_point(p)
     }
 }
 

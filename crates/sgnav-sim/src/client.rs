@@ -82,6 +82,8 @@ pub struct Rejection {
     pub label: String,
     pub position: [f64; 2],
     pub reason: String,
+    /// `verification` or `unreachable`, as the service reports it.
+    pub cause: String,
 }
 
 /// The parts of a decision the simulator acts on and reports.
@@ -115,6 +117,7 @@ impl From<Decision> for Answer {
                     label: r.label,
                     position: r.position,
                     reason: r.reason,
+                    cause: r.cause,
                 })
                 .collect(),
             map_ms: d.timings_ms.map,

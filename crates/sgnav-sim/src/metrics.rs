@@ -57,6 +57,8 @@ pub struct EpisodeResult {
 pub struct RejectionRecord {
     pub step: u32,
     pub reason: String,
+    /// `verification` (the evidence did not convince) or `unreachable`.
+    pub cause: String,
     /// The object nearest the candidate, among those reported with the goal label, is a real
     /// goal instance.
     pub real_goal: bool,

@@ -201,7 +201,12 @@ pub fn finish(
         false_positive_stop: failed_object_stop && at_object == Some(false),
         unreached_goal_stop: failed_object_stop && at_object == Some(true),
         goal_seen_step: o.sightings.goal_seen_step,
-        true_goal_rejected: o.rejections.iter().any(|r| r.real_goal),
+        // Verification that turned a real goal down; giving up on an unreachable one is a
+        // planning failure, not a re-perception one.
+        true_goal_rejected: o
+            .rejections
+            .iter()
+            .any(|r| r.real_goal && r.cause == "verification"),
         rejections: o.rejections,
         collisions: o.collisions,
         collided_with: o.hits,
@@ -278,6 +283,7 @@ pub(crate) async fn run_episode_with(
             o.rejections.push(RejectionRecord {
                 step,
                 reason: r.reason.clone(),
+                cause: r.cause.clone(),
                 real_goal: o
                     .sightings
                     .nearest_is_real(&env, &ep.goal, r.position)

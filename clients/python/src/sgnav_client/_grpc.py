@@ -45,6 +45,7 @@ from .types import (
     MapImage,
     Point2,
     Problem,
+    ReasoningStep,
     SceneGraph,
     SessionInfo,
     SubgraphExplanation,
@@ -228,6 +229,7 @@ def decision_from_pb(d: pb.Decision) -> Decision:
                     distance_m=s.distance_m,
                     reason=s.reason,
                     provenance=s.provenance,
+                    steps=tuple(ReasoningStep(question=st.question, answer=st.answer) for st in s.steps),
                 )
                 for s in d.explanation.subgraphs
             ),
@@ -261,6 +263,7 @@ def decision_from_pb(d: pb.Decision) -> Decision:
                 label=r.label,
                 position=_point(r.position),
                 reason=r.reason,
+                cause=r.cause or "verification",
             )
             for r in d.goal_rejections
         ),

@@ -254,9 +254,22 @@ class Target:
 
 
 @dataclass(frozen=True)
+class ReasoningStep:
+    """One step of a subgraph's chain of thought: the question and its answer."""
+
+    question: str
+    answer: str
+
+    @classmethod
+    def from_json(cls, obj: JsonObject) -> ReasoningStep:
+        return cls(question=_str(obj.get("question")), answer=_str(obj.get("answer")))
+
+
+@dataclass(frozen=True)
 class SubgraphExplanation:
-    """One scene subgraph behind a choice: its centre, members, the reasoned distance
-    and who answered (``llm`` or ``rule``)."""
+    """One scene subgraph behind a choice: its centre, members, the reasoned distance,
+    the chain of thought's questions and answers (``steps``) and who answered (``llm``
+    or ``rule``)."""
 
     center: str
     nodes: tuple[str, ...]
@@ -264,9 +277,10 @@ class SubgraphExplanation:
     distance_m: float
     reason: str
     provenance: str
+    steps: tuple[ReasoningStep, ...] = ()
     extra: dict[str, Any] = dc_field(default_factory=dict)
 
-    _KNOWN = frozenset({"center", "nodes", "edges", "distance_m", "reason", "provenance"})
+    _KNOWN = frozenset({"center", "nodes", "edges", "distance_m", "reason", "provenance", "steps"})
 
     @classmethod
     def from_json(cls, obj: JsonObject) -> SubgraphExplanation:
@@ -277,6 +291,7 @@ class SubgraphExplanation:
             distance_m=_float(obj.get("distance_m")),
             reason=_str(obj.get("reason")),
             provenance=_str(obj.get("provenance")),
+            steps=tuple(ReasoningStep.from_json(s) for s in obj.get("steps") or ()),
             extra=_extra(obj, cls._KNOWN),
         )
 
@@ -333,15 +348,17 @@ class GoalCandidate:
 
 @dataclass(frozen=True)
 class GoalRejection:
-    """A goal candidate the navigator gave up on at this frame, and why."""
+    """A goal candidate the navigator gave up on at this frame, and why: ``cause`` is
+    ``verification`` (the evidence did not make it credible) or ``unreachable``."""
 
     node_id: str
     label: str
     position: Point2
     reason: str
+    cause: str = "verification"
     extra: dict[str, Any] = dc_field(default_factory=dict)
 
-    _KNOWN = frozenset({"node_id", "label", "position", "reason"})
+    _KNOWN = frozenset({"node_id", "label", "position", "reason", "cause"})
 
     @classmethod
     def from_json(cls, obj: JsonObject) -> GoalRejection:
@@ -350,6 +367,7 @@ class GoalRejection:
             label=_str(obj.get("label")),
             position=_point2(obj.get("position") or (0.0, 0.0)),
             reason=_str(obj.get("reason")),
+            cause=_str(obj.get("cause") or "verification"),
             extra=_extra(obj, cls._KNOWN),
         )
 

@@ -101,10 +101,20 @@ pub struct SubgraphExplanation {
     pub edges: Vec<String>,
     pub distance_m: f64,
     pub reason: String,
+    /// The chain of thought's questions and answers, in order (four steps).
+    #[serde(default)]
+    pub steps: Vec<ReasoningStep>,
     /// `llm` when the LLM answered this subgraph's chain of thought, `rule` when the
     /// embedded reasoner did (also while it stands in for an LLM answer not back yet).
     #[serde(default = "default_provenance")]
     pub provenance: String,
+}
+
+/// One step of a chain of thought: the question and the answer it got.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReasoningStep {
+    pub question: String,
+    pub answer: String,
 }
 
 fn default_provenance() -> String {
@@ -139,6 +149,10 @@ pub struct GoalRejection {
     /// World `[x, y]` of the object's centre, metres.
     pub position: [f64; 2],
     pub reason: String,
+    /// `verification` when the evidence did not make it credible (re-perception,
+    /// sightings, misses where it should have been seen), `unreachable` when the approach
+    /// made no progress.
+    pub cause: String,
 }
 
 /// A frontier the planner could reach this frame, with the score it was ranked by

@@ -10,7 +10,7 @@ mod request;
 mod session;
 
 pub use decision::{
-    Action, Decision, Explanation, FrontierInfo, GoalCandidate, GoalRejection, Mode,
+    Action, Decision, Explanation, FrontierInfo, GoalCandidate, GoalRejection, Mode, ReasoningStep,
     SubgraphExplanation, Target, TargetKind, Timings,
 };
 pub use graph::{

@@ -92,6 +92,8 @@ pub struct SubgraphExplanation {
     pub edges: Vec<String>,
     pub distance_m: f64,
     pub reason: String,
+    /// The chain of thought's questions and answers, `(question, answer)`, in order.
+    pub steps: Vec<(String, String)>,
     /// `llm` when the LLM answered this subgraph's chain of thought, `rule` when the
     /// embedded reasoner did (also while it stands in for an LLM answer not back yet).
     pub provenance: String,
@@ -125,6 +127,24 @@ pub struct GoalRejection {
     /// World `[x, y]` of the object's centre, metres.
     pub position: [f64; 2],
     pub reason: String,
+    pub cause: RejectionCause,
+}
+
+/// Why a candidate was given up: the evidence did not make it credible (re-perception,
+/// sightings, misses), or the agent could not get to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RejectionCause {
+    Verification,
+    Unreachable,
+}
+
+impl RejectionCause {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Verification => "verification",
+            Self::Unreachable => "unreachable",
+        }
+    }
 }
 
 /// A frontier the planner could reach this frame, with the score it was ranked by

@@ -28,6 +28,11 @@ pub fn explain_frontier(
             edges: s.edges.clone(),
             distance_m: f64::from(s.distance_m),
             reason: s.reason.clone(),
+            steps: s
+                .steps
+                .iter()
+                .map(|st| (st.question.clone(), st.answer.clone()))
+                .collect(),
             provenance: s.provenance.as_str().to_string(),
         })
         .collect();
@@ -53,6 +58,7 @@ mod tests {
             distance_m: d,
             p_sub: 1.0 / d,
             reason: format!("{label} is {d} m from a bed"),
+            steps: Vec::new(),
             nodes: vec![label.into()],
             edges: vec![],
             signature: 0,

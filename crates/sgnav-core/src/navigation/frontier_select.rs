@@ -1,8 +1,17 @@
 //! Which frontier to explore next, per policy. `fbe` takes the nearest, `random-frontier` a
 //! seeded random one kept until reached (the paper's "w/o SG" baseline), and the scene-graph
-//! policies the highest SG-Nav score P_fro = Σ_j P_sub_j / D_ij. Frontiers nearer than the
-//! minimum distance are used only when nothing else is left, and a chosen frontier is kept
-//! while it still exists and is not reached, so the agent does not dither between two.
+//! policies the highest utility
+//!
+//! U_i = P_fro,i / max_k P_fro,k + w · T(d_i),  P_fro,i = Σ_j P_sub_j / D_ij,
+//!
+//! with D_ij from subgraph j's centre to frontier i's centroid (the paper's form), d_i the
+//! agent's path distance to the frontier and T(d) = 2 · (1 − (clip(d, 0, 11.6) − 1.6) / 10)
+//! the travel term of the authors' released code. P_fro is normalised over the frontiers
+//! in play so that the two terms are on one scale whatever the graph's size; the weight w
+//! is `navigation.frontier_travel_weight` (0.5 by default; 0 gives the paper's pure
+//! P_fro ranking). Frontiers nearer than the minimum distance are used only when nothing
+//! else is left, and a chosen frontier is kept while it still exists and is not reached,
+//! so the agent does not dither between two.
 
 use super::planning::Candidate;
 use super::policy::Policy;
@@ -23,8 +32,14 @@ pub struct FrontierTarget {
     pub reason: String,
 }
 
+/// The authors' travel term T(d): 2 at 1.6 m, falling by 0.2 per metre to 0 at 11.6 m.
+pub fn travel_term(distance_m: f32) -> f32 {
+    2.0 * (1.0 - (distance_m.clamp(0.0, 11.6) - 1.6) / 10.0)
+}
+
 pub struct FrontierSelector {
     policy: Policy,
+    travel_weight: f32,
     min_frontier_distance_m: f32,
     rng: ChaCha8Rng,
     target: Option<FrontierTarget>,
@@ -33,9 +48,15 @@ pub struct FrontierSelector {
 }
 
 impl FrontierSelector {
-    pub fn new(policy: Policy, seed: u64, min_frontier_distance_m: f32) -> Self {
+    pub fn new(
+        policy: Policy,
+        seed: u64,
+        min_frontier_distance_m: f32,
+        travel_weight: f32,
+    ) -> Self {
         Self {
             policy,
+            travel_weight,
             min_frontier_distance_m,
             rng: ChaCha8Rng::seed_from_u64(seed),
             target: None,
@@ -69,14 +90,22 @@ impl FrontierSelector {
         matches!(self.policy, Policy::Sgnav | Policy::SgnavNoRp) && !scores.is_empty()
     }
 
-    /// The score a frontier is ranked by: P_fro for the scene-graph policies, 1 / distance
-    /// otherwise.
-    pub fn score(&self, scores: &[SubgraphScore], c: &Candidate) -> f64 {
+    /// The score a frontier is ranked by among `pool`: the utility U for the scene-graph
+    /// policies, 1 / distance otherwise.
+    pub fn score(&self, scores: &[SubgraphScore], pool: &[Candidate], c: &Candidate) -> f64 {
         if self.uses_scores(scores) {
-            f64::from(frontier_score(scores, c.cell_m))
+            let max = max_p_fro(scores, pool.iter());
+            f64::from(self.utility(scores, max, c))
         } else {
             1.0 / f64::from(c.distance_m.max(0.05))
         }
+    }
+
+    /// U for `c` given the pool's largest P_fro.
+    fn utility(&self, scores: &[SubgraphScore], max_p_fro: f32, c: &Candidate) -> f32 {
+        let p = frontier_score(scores, c.centroid_m);
+        let graph = if max_p_fro > 0.0 { p / max_p_fro } else { 0.0 };
+        graph + self.travel_weight * travel_term(c.distance_m)
     }
 
     /// Chooses among reachable `candidates` (non-empty for a choice) and makes it the target;
@@ -118,12 +147,15 @@ impl FrontierSelector {
                         let i = self.rng.gen_range(0..pool.len().max(1));
                         pool.get(i).copied()
                     }
-                    // P_fro = Σ P_sub / D; ties (and an empty graph) fall back to distance.
-                    _ if scene_graph => pool.iter().copied().max_by(|a, b| {
-                        frontier_score(scores, a.cell_m)
-                            .total_cmp(&frontier_score(scores, b.cell_m))
-                            .then(b.distance_m.total_cmp(&a.distance_m))
-                    }),
+                    // U from P_fro and travel; ties fall back to distance.
+                    _ if scene_graph => {
+                        let max = max_p_fro(scores, pool.iter().copied());
+                        pool.iter().copied().max_by(|a, b| {
+                            self.utility(scores, max, a)
+                                .total_cmp(&self.utility(scores, max, b))
+                                .then(b.distance_m.total_cmp(&a.distance_m))
+                        })
+                    }
                     _ => pool
                         .iter()
                         .copied()
@@ -132,7 +164,7 @@ impl FrontierSelector {
                 pick?.clone()
             }
         };
-        let reason = self.reason(&chosen, scores);
+        let reason = self.reason(&chosen, scores, candidates);
         self.target = Some(FrontierTarget {
             point_m: chosen.cell_m,
             reason: reason.clone(),
@@ -141,17 +173,24 @@ impl FrontierSelector {
     }
 
     /// Why this frontier, in a sentence.
-    fn reason(&self, c: &Candidate, scores: &[SubgraphScore]) -> String {
+    fn reason(&self, c: &Candidate, scores: &[SubgraphScore], pool: &[Candidate]) -> String {
         match self.policy {
             Policy::RandomFrontier => format!("random frontier, {:.1} m", c.distance_m),
             Policy::Sgnav | Policy::SgnavNoRp if !scores.is_empty() => format!(
-                "frontier scored {:.2} by the scene graph, {:.1} m",
-                frontier_score(scores, c.cell_m),
+                "frontier scored {:.2} by the scene graph (P_fro {:.2}), {:.1} m",
+                self.score(scores, pool, c),
+                frontier_score(scores, c.centroid_m),
                 c.distance_m
             ),
             _ => format!("nearest frontier, {:.1} m", c.distance_m),
         }
     }
+}
+
+/// The largest P_fro among `pool`, for normalising.
+fn max_p_fro<'a>(scores: &[SubgraphScore], pool: impl Iterator<Item = &'a Candidate>) -> f32 {
+    pool.map(|c| frontier_score(scores, c.centroid_m))
+        .fold(0.0, f32::max)
 }
 
 #[cfg(test)]
@@ -177,6 +216,7 @@ mod tests {
             distance_m: 1.0 / p_sub,
             p_sub,
             reason: String::new(),
+            steps: Vec::new(),
             nodes: vec![],
             edges: vec![],
             signature: 0,
@@ -187,20 +227,20 @@ mod tests {
 
     #[test]
     fn fbe_takes_the_nearest_beyond_the_minimum_distance() {
-        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6);
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6, 0.0);
         let cs = [cand(0, 1.0, 1.0), cand(1, 3.0, 3.0), cand(2, -2.0, 2.0)];
         let (c, reason) = s.choose(&cs, [0.0, 0.0], &[]).unwrap();
         assert_eq!(c.id, 2, "the 1 m frontier is below the minimum");
         assert_eq!(reason, "nearest frontier, 2.0 m");
         // Only near frontiers left: the nearest of them.
-        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6);
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6, 0.0);
         assert_eq!(s.choose(&cs[..1], [0.0, 0.0], &[]).unwrap().0.id, 0);
         assert!(s.choose(&[], [0.0, 0.0], &[]).is_none());
     }
 
     #[test]
     fn a_chosen_frontier_is_kept_until_reached_or_gone() {
-        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0);
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0);
         let cs = [cand(0, 2.0, 2.0), cand(1, 5.0, 5.0)];
         assert_eq!(s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id, 0);
         // A nearer frontier appears; the kept one still exists and is not reached.
@@ -215,17 +255,39 @@ mod tests {
 
     #[test]
     fn scene_graph_policies_follow_the_score() {
-        let mut s = FrontierSelector::new(Policy::SgnavNoRp, 0, 0.0);
+        let mut s = FrontierSelector::new(Policy::SgnavNoRp, 0, 0.0, 0.0);
         let cs = [cand(0, 1.0, 1.0), cand(1, 6.0, 6.0)];
         // A likely subgraph right next to the far frontier.
         let scores = [score_at(6.2, 0.9), score_at(0.0, 0.05)];
         let (c, reason) = s.choose(&cs, [0.0, 0.0], &scores).unwrap();
         assert_eq!(c.id, 1);
         assert!(reason.starts_with("frontier scored"), "{reason}");
-        assert!(s.score(&scores, &cs[1]) > s.score(&scores, &cs[0]));
+        assert!(s.score(&scores, &cs, &cs[1]) > s.score(&scores, &cs, &cs[0]));
         // Without scores it is nearest-first.
-        let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0);
+        let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0, 0.0);
         assert_eq!(s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id, 0);
+    }
+
+    #[test]
+    fn the_travel_term_trades_graph_preference_for_distance() {
+        assert!((travel_term(1.6) - 2.0).abs() < 1e-6);
+        assert!((travel_term(11.6) - 0.0).abs() < 1e-6);
+        assert!((travel_term(50.0) - 0.0).abs() < 1e-6);
+        assert!((travel_term(6.6) - 1.0).abs() < 1e-6);
+        // The far frontier has the better graph score (1.0 normalised against ~0.3).
+        let cs = [cand(0, 1.0, 1.0), cand(1, 9.0, 9.0)];
+        let scores = [score_at(9.2, 0.9), score_at(0.0, 0.3)];
+        let pick = |w: f32| {
+            let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0, w);
+            s.choose(&cs, [0.0, 0.0], &scores).unwrap().0.id
+        };
+        assert_eq!(pick(0.0), 1, "the paper's form follows the graph alone");
+        assert_eq!(
+            pick(0.5),
+            0,
+            "8 m farther costs 0.8 at w = 0.5, more than the graph gains"
+        );
+        assert_eq!(pick(0.05), 1);
     }
 
     #[test]
@@ -234,7 +296,7 @@ mod tests {
             .map(|i| cand(i, i as f32 * 2.0, 2.0 + i as f32))
             .collect();
         let picks = |seed| {
-            let mut s = FrontierSelector::new(Policy::RandomFrontier, seed, 0.0);
+            let mut s = FrontierSelector::new(Policy::RandomFrontier, seed, 0.0, 0.0);
             (0..5)
                 .map(|_| {
                     let id = s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id;

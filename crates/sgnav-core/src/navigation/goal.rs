@@ -17,6 +17,11 @@ pub struct GoalObject {
     pub last_step: u64,
     /// Whether the graph confirmed it as a node.
     pub confirmed: bool,
+    /// The last step it was detected as the goal, and that detection's score.
+    pub goal_seen_step: Option<u64>,
+    pub goal_score: f32,
+    /// The last step it was detected as some other label (a contradiction when it is now).
+    pub other_label_step: Option<u64>,
 }
 
 impl GoalObject {
@@ -32,7 +37,33 @@ impl GoalObject {
             confidence: v.confidence,
             last_step: v.last_step,
             confirmed,
+            goal_seen_step: v
+                .labels
+                .iter()
+                .find(|l| l.label == v.label)
+                .map(|l| l.last_step),
+            goal_score: v
+                .labels
+                .iter()
+                .find(|l| l.label == v.label)
+                .map_or(0.0, |l| l.last_score),
+            other_label_step: v
+                .labels
+                .iter()
+                .filter(|l| l.label != v.label)
+                .map(|l| l.last_step)
+                .max(),
         }
+    }
+
+    /// Whether it was detected as the goal at `step`.
+    pub fn seen_as_goal_at(&self, step: u64) -> bool {
+        self.goal_seen_step == Some(step)
+    }
+
+    /// Whether it was detected as another label at `step`.
+    pub fn contradicted_at(&self, step: u64) -> bool {
+        self.other_label_step == Some(step)
     }
 
     /// Top-down distance from `xy` to the object's footprint rectangle.

@@ -1,30 +1,70 @@
 //! The goal tracker: which goal candidate the agent pursues, whether it believes it, and
-//! when it gives it up. One state machine per session:
+//! when it gives it up or takes it back.
 //!
-//! - **Searching**: no candidate pursued (the navigator explores).
-//! - **Pursuing** a candidate (the best one: most observed, then nearest, not rejected),
-//!   with its counters: the approach watchdog (best distance so far and steps since it
-//!   improved), the steps spent close to it without a new sighting, and for `sgnav` the
-//!   re-perception evidence. Pursuing another candidate starts its counters afresh.
+//! Every candidate (an object whose majority label is the goal) keeps its own [`Evidence`],
+//! updated once per frame by [`GoalTracker::observe`], whether it is pursued or not:
 //!
-//! A candidate is believed when the policy's rule holds (`sgnav`: credibility Σ S_k reaches
-//! S_thres within N_max observations; the others: enough sightings). It is rejected, for
-//! good, when re-perception fails, when it is not seen again within a few steps up close, or
-//! when the approach makes no progress; the rejection is reported in that frame's decision.
+//! - a frame that detects it as the goal is a *sighting*: it counts as a new *view* when the
+//!   agent moved at least [`VIEW_MOVE_M`] or turned [`VIEW_TURN_RAD`] since the last view;
+//! - a frame where it [should be visible](super::visibility) and is not detected as the goal,
+//!   or where it is detected as another label, is a *miss*;
+//! - other frames (out of view, occluded, too far) say nothing, and so does a frame that
+//!   detects the goal on another candidate within [`SAME_OBJECT_GAP_M`] (the graph may have
+//!   split one object in two).
+//!
+//! Belief, per policy:
+//! - `sgnav` (re-perception): each sighting adds S = c · κ / (κ + κ₀), c the detection's
+//!   score, κ the context support of the scene graph around the candidate (see
+//!   [`context_support`]), κ₀ = 1/3 the support of a context that says nothing (so a neutral
+//!   context halves a sighting's weight and a strong one nearly keeps it); each miss
+//!   subtracts [`MISS_PENALTY`]. Believed when Σ S ≥ S_thres from at least k distinct views
+//!   (k = `min_views`, 3 by default), or when seen clearly ([`CLEAR_SCORE`]) from
+//!   [`CLEAR_VIEWS`] views with at least twice as many clear views as misses, whatever the
+//!   context. Rejected when N_max evidence frames pass without belief, or when Σ S falls to
+//!   −S_thres.
+//! - `fbe`, `random-frontier`, `sgnav-no-rp`: believed after `goal_min_observations`
+//!   sightings with no miss since the last one; rejected after [`STALE_MISSES`] misses in a
+//!   row. The three share the rule so that they differ only in where they explore.
+//!
+//! All policies also reject a candidate whose approach makes no progress (cause
+//! `unreachable`) and, except `sgnav`, one not seen again within a few steps up close. A
+//! candidate rejected by verification is re-opened when [`REOPEN_VIEWS`] new clear views
+//! arrive with no miss between them; they become its evidence. Rejections are reported in
+//! the frame's decision with their cause.
 
-use super::decision::{GoalCandidate, GoalRejection};
+use super::decision::{GoalCandidate, GoalRejection, RejectionCause};
 use super::goal::{GoalObject, best_candidate};
 use super::policy::Policy;
+use crate::geom::{PlanarPose, distance_m, wrap_angle_rad};
 use crate::graph::OnlineGraph;
 use crate::reasoning::sgnav::{SubgraphScore, context_support};
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
-/// Steps spent at a candidate without a new sighting before it is rejected.
+/// Steps spent at a candidate without a new sighting before it is rejected (not `sgnav`,
+/// whose N_max decides).
 const VERIFY_STEPS: u32 = 6;
 /// Steps an approach may go without getting closer before the candidate is rejected.
 const APPROACH_PATIENCE_STEPS: u32 = 40;
 /// An approach counts as progress when it gets this much closer.
 const APPROACH_PROGRESS_M: f32 = 0.05;
+/// A sighting is a new view when the agent moved this far since the last view...
+pub const VIEW_MOVE_M: f32 = 0.2;
+/// ...or turned this much.
+pub const VIEW_TURN_RAD: f32 = 0.25;
+/// Credibility a miss takes away (`sgnav`).
+pub const MISS_PENALTY: f32 = 0.25;
+/// A sighting at this score or above is a clear one.
+pub const CLEAR_SCORE: f32 = 0.7;
+/// Clear views that make a candidate believed whatever its context (`sgnav`).
+pub const CLEAR_VIEWS: u32 = 5;
+/// Misses in a row that reject a candidate (`fbe`, `random-frontier`, `sgnav-no-rp`).
+pub const STALE_MISSES: u32 = 3;
+/// New clear views, without a miss, that re-open a candidate rejected by verification.
+pub const REOPEN_VIEWS: u32 = 3;
+/// Candidates whose footprints are this close may be one object the graph split.
+pub const SAME_OBJECT_GAP_M: f32 = 0.5;
+/// The context support of a subgraph the reasoner knows nothing about (a 3 m distance).
+const NEUTRAL_SUPPORT: f32 = 1.0 / 3.0;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GoalParams {
@@ -33,16 +73,69 @@ pub struct GoalParams {
     pub goal_min_observations: u32,
     /// Detections below this confidence do not make candidates.
     pub goal_min_score: f32,
-    /// Re-perception (`sgnav`): credibility needed (S_thres) within N_max observations.
+    /// Re-perception (`sgnav`): credibility needed (S_thres) within N_max evidence frames.
     pub credibility_threshold: f32,
     pub max_verify_observations: u32,
+    /// Re-perception (`sgnav`): distinct views needed besides S_thres (k).
+    pub min_views: u32,
 }
 
-/// Re-perception evidence for one candidate: observations so far and Σ S_k.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What one candidate's frames have said about it so far.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Evidence {
-    observations: u32,
+    /// Frames that saw it or should have (sightings and misses).
+    frames: u32,
+    sightings: u32,
+    /// Σ S over sightings minus the miss penalties (`sgnav`).
     credibility: f32,
+    views: u32,
+    clear_views: u32,
+    misses: u32,
+    misses_in_row: u32,
+    last_view: Option<PlanarPose>,
+}
+
+impl Evidence {
+    /// Adds a sighting with weight `s`; whether it was a new view.
+    fn sight(&mut self, pose: PlanarPose, s: f32, clear: bool) -> bool {
+        self.frames += 1;
+        self.sightings += 1;
+        self.credibility += s;
+        self.misses_in_row = 0;
+        let new_view = self.last_view.is_none_or(|v| {
+            distance_m(v.xy_m, pose.xy_m) >= VIEW_MOVE_M
+                || wrap_angle_rad(v.yaw_rad - pose.yaw_rad).abs() >= VIEW_TURN_RAD
+        });
+        if new_view {
+            self.views += 1;
+            self.clear_views += u32::from(clear);
+            self.last_view = Some(pose);
+        }
+        new_view
+    }
+
+    fn miss(&mut self, penalty: f32) {
+        self.frames += 1;
+        self.credibility -= penalty;
+        self.misses += 1;
+        self.misses_in_row += 1;
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Status {
+    Open,
+    /// Given up; `since` gathers the evidence that may re-open it.
+    Rejected {
+        cause: RejectionCause,
+        since: Evidence,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Track {
+    evidence: Evidence,
+    status: Status,
 }
 
 /// Approach progress: the best distance so far and the steps since it improved.
@@ -57,7 +150,6 @@ enum State {
     Searching,
     Pursuing {
         id: u32,
-        evidence: Option<Evidence>,
         approach: Option<Watchdog>,
         /// Steps spent within stop distance without a new sighting.
         waited_close: Option<u32>,
@@ -83,11 +175,12 @@ pub struct GoalTracker {
     goal_label: String,
     /// Goal-labelled objects this frame, from the graph.
     candidates: Vec<GoalObject>,
-    /// Candidates given up, with why.
-    rejected: Vec<(u32, String)>,
+    tracks: BTreeMap<u32, Track>,
+    /// Candidates that should be visible in the frame `visible_step`.
+    visible: BTreeSet<u32>,
+    visible_step: u64,
     /// Candidates given up at the frame being decided.
     rejected_this_frame: Vec<GoalRejection>,
-    believed: BTreeSet<u32>,
     state: State,
     /// The frame being decided accumulated re-perception credibility.
     reperceived_this_frame: bool,
@@ -99,9 +192,10 @@ impl GoalTracker {
             p,
             goal_label,
             candidates: Vec::new(),
-            rejected: Vec::new(),
+            tracks: BTreeMap::new(),
+            visible: BTreeSet::new(),
+            visible_step: 0,
             rejected_this_frame: Vec::new(),
-            believed: BTreeSet::new(),
             state: State::Searching,
             reperceived_this_frame: false,
         }
@@ -122,8 +216,30 @@ impl GoalTracker {
             .collect();
     }
 
+    /// Records which candidates should be visible in frame `step` (see
+    /// [`super::visibility`]), for [`GoalTracker::observe`].
+    pub fn note_visibility(&mut self, step: u64, visible: impl Fn(&GoalObject) -> bool) {
+        self.visible = self
+            .candidates
+            .iter()
+            .filter(|o| visible(o))
+            .map(|o| o.id)
+            .collect();
+        self.visible_step = step;
+    }
+
+    fn is_rejected(&self, id: u32) -> bool {
+        self.tracks
+            .get(&id)
+            .is_some_and(|t| matches!(t.status, Status::Rejected { .. }))
+    }
+
     fn rejected_ids(&self) -> Vec<u32> {
-        self.rejected.iter().map(|(id, _)| *id).collect()
+        self.tracks
+            .iter()
+            .filter(|(_, t)| matches!(t.status, Status::Rejected { .. }))
+            .map(|(id, _)| *id)
+            .collect()
     }
 
     /// The candidate to go for: most observed, then nearest; rejected ones are skipped.
@@ -143,29 +259,116 @@ impl GoalTracker {
 
     /// `(active, rejected)` candidate positions, for the map image.
     pub fn positions(&self) -> (Vec<[f32; 2]>, Vec<[f32; 2]>) {
-        let rejected = self.rejected_ids();
         let xy = |o: &GoalObject| [o.centroid_m[0], o.centroid_m[1]];
-        let (gone, active): (Vec<&GoalObject>, Vec<&GoalObject>) = self
-            .candidates
-            .iter()
-            .partition(|o| rejected.contains(&o.id));
+        let (gone, active): (Vec<&GoalObject>, Vec<&GoalObject>) =
+            self.candidates.iter().partition(|o| self.is_rejected(o.id));
         (
             active.into_iter().map(xy).collect(),
             gone.into_iter().map(xy).collect(),
         )
     }
 
-    fn reject(&mut self, id: u32, reason: String) {
-        if !self.rejected.iter().any(|(r, _)| *r == id) {
+    /// Updates every candidate's evidence with frame `step`, taken at `pose`; rejects and
+    /// re-opens candidates as the evidence says. Call once per frame, before deciding.
+    pub fn observe(&mut self, step: u64, pose: PlanarPose, scores: &[SubgraphScore]) {
+        let sgnav = self.p.policy == Policy::Sgnav;
+        let mut rejections = Vec::new();
+        let seen_now: Vec<&GoalObject> = self
+            .candidates
+            .iter()
+            .filter(|o| o.seen_as_goal_at(step))
+            .collect();
+        for o in &self.candidates {
+            let seen = o.seen_as_goal_at(step);
+            let contradicted = o.contradicted_at(step);
+            // A goal detected on a neighbouring candidate is most likely this one split in
+            // two by the graph: not a miss.
+            let beside_a_sighting = seen_now
+                .iter()
+                .any(|s| s.id != o.id && boxes_gap_m(s, o) <= SAME_OBJECT_GAP_M);
+            let should_see =
+                self.visible_step == step && self.visible.contains(&o.id) && !beside_a_sighting;
+            if !seen && !contradicted && !should_see {
+                continue;
+            }
+            let s = if seen && sgnav {
+                let k = context_support(scores, [o.centroid_m[0], o.centroid_m[1]], &o.node_id);
+                o.goal_score * k / (k + NEUTRAL_SUPPORT)
+            } else {
+                0.0
+            };
+            let clear = o.goal_score >= CLEAR_SCORE;
+            let track = self.tracks.entry(o.id).or_insert(Track {
+                evidence: Evidence::default(),
+                status: Status::Open,
+            });
+            match &mut track.status {
+                Status::Open => {
+                    let e = &mut track.evidence;
+                    if seen && !contradicted {
+                        e.sight(pose, s, clear);
+                    } else {
+                        e.miss(MISS_PENALTY);
+                    }
+                    if let Some(reason) = verification_failure(&self.p, e) {
+                        rejections.push((o.id, RejectionCause::Verification, reason));
+                    }
+                }
+                Status::Rejected { cause, since } => {
+                    if seen && !contradicted && clear {
+                        since.sight(pose, s, clear);
+                    } else if !seen || contradicted {
+                        *since = Evidence::default();
+                    }
+                    if *cause == RejectionCause::Verification && since.clear_views >= REOPEN_VIEWS {
+                        track.evidence = *since;
+                        track.status = Status::Open;
+                    }
+                }
+            }
+        }
+        for (id, cause, reason) in rejections {
+            self.reject(id, cause, reason);
+        }
+    }
+
+    /// Whether the policy believes candidate `id` on its evidence.
+    fn believed(&self, obj: &GoalObject) -> bool {
+        let Some(Track {
+            evidence: e,
+            status: Status::Open,
+        }) = self.tracks.get(&obj.id)
+        else {
+            return false;
+        };
+        match self.p.policy {
+            Policy::Sgnav => {
+                (e.views >= self.p.min_views && e.credibility >= self.p.credibility_threshold)
+                    || clearly_seen(e)
+            }
+            _ => e.sightings >= self.p.goal_min_observations && e.misses_in_row == 0,
+        }
+    }
+
+    fn reject(&mut self, id: u32, cause: RejectionCause, reason: String) {
+        let track = self.tracks.entry(id).or_insert(Track {
+            evidence: Evidence::default(),
+            status: Status::Open,
+        });
+        if track.status == Status::Open {
+            track.status = Status::Rejected {
+                cause,
+                since: Evidence::default(),
+            };
             if let Some(o) = self.candidates.iter().find(|o| o.id == id) {
                 self.rejected_this_frame.push(GoalRejection {
                     node_id: o.node_id.clone(),
                     label: o.label.clone(),
                     position: [f64::from(o.centroid_m[0]), f64::from(o.centroid_m[1])],
-                    reason: reason.clone(),
+                    reason,
+                    cause,
                 });
             }
-            self.rejected.push((id, reason));
         }
         if matches!(self.state, State::Pursuing { id: p, .. } if p == id) {
             self.state = State::Searching;
@@ -177,7 +380,6 @@ impl GoalTracker {
         if !matches!(self.state, State::Pursuing { id: p, .. } if p == id) {
             self.state = State::Pursuing {
                 id,
-                evidence: None,
                 approach: None,
                 waited_close: None,
             };
@@ -185,76 +387,23 @@ impl GoalTracker {
         &mut self.state
     }
 
-    /// Re-perception (`sgnav`): every frame spent on a candidate is one observation; a frame
-    /// that sees it adds S_k = C_k · (context support of the scene graph around it).
-    /// `Some(true)` once the sum reaches S_thres, `None` when N_max observations did not get
-    /// there (rejected).
-    fn reperceive(
-        &mut self,
-        obj: &GoalObject,
-        scores: &[SubgraphScore],
-        step: u64,
-    ) -> Option<bool> {
-        if self.believed.contains(&obj.id) {
-            return Some(true);
-        }
-        self.reperceived_this_frame = true;
-        let threshold = self.p.credibility_threshold;
-        let max_n = self.p.max_verify_observations;
-        let State::Pursuing { evidence, .. } = self.pursue(obj.id) else {
-            return None;
-        };
-        let e = evidence.unwrap_or(Evidence {
-            observations: 0,
-            credibility: 0.0,
-        });
-        let n = e.observations + 1;
-        let s_k = if obj.last_step == step {
-            obj.confidence
-                * context_support(scores, [obj.centroid_m[0], obj.centroid_m[1]], &obj.node_id)
-        } else {
-            0.0
-        };
-        let credibility = e.credibility + s_k;
-        if credibility >= threshold {
-            *evidence = None;
-            self.believed.insert(obj.id);
-            return Some(true);
-        }
-        if n >= max_n {
-            self.reject(
-                obj.id,
-                format!("credibility {credibility:.2} below {threshold:.2} after {n} observations"),
-            );
-            return None;
-        }
-        *evidence = Some(Evidence {
-            observations: n,
-            credibility,
-        });
-        Some(false)
-    }
-
     /// Decides about `obj` (the best candidate) at `distance_m` from the agent, stopping
-    /// within `stop_m`.
+    /// within `stop_m`. The evidence must already include frame `step`
+    /// ([`GoalTracker::observe`]).
     pub fn assess(
         &mut self,
         obj: &GoalObject,
         distance_m: f32,
         stop_m: f32,
         step: u64,
-        scores: &[SubgraphScore],
     ) -> Assessment {
+        if self.is_rejected(obj.id) {
+            return Assessment::GiveUp;
+        }
         let sgnav = self.p.policy == Policy::Sgnav;
-        let (confirmed, verifying) = if sgnav {
-            match self.reperceive(obj, scores, step) {
-                Some(believed) => (believed, !believed),
-                None => return Assessment::GiveUp,
-            }
-        } else {
-            (obj.observations >= self.p.goal_min_observations, false)
-        };
-        let threshold = self.p.credibility_threshold;
+        let believed = self.believed(obj);
+        self.reperceived_this_frame |= sgnav && !believed;
+        let stop_reason = self.stop_reason(obj, distance_m);
         let min_obs = self.p.goal_min_observations;
         let State::Pursuing {
             approach,
@@ -265,40 +414,29 @@ impl GoalTracker {
             return Assessment::GiveUp;
         };
         if distance_m <= stop_m {
-            if confirmed {
-                let reason = if sgnav {
-                    format!(
-                        "found {}: credibility reached {threshold:.2} (scene context), {distance_m:.2} m away",
-                        obj.label
-                    )
-                } else {
-                    format!(
-                        "found {}: seen in {} frames, {distance_m:.2} m away",
-                        obj.label, obj.observations
-                    )
+            if believed {
+                return Assessment::Stop {
+                    reason: stop_reason,
                 };
-                return Assessment::Stop { reason };
             }
             let waited = match *waited_close {
-                Some(_) if obj.last_step == step => 0,
+                Some(_) if obj.seen_as_goal_at(step) => 0,
                 Some(n) => n + 1,
                 None => 0,
             };
             *waited_close = Some(waited);
-            if waited >= VERIFY_STEPS && !verifying {
+            if waited >= VERIFY_STEPS && !sgnav {
                 self.reject(
                     obj.id,
+                    RejectionCause::Verification,
                     format!("not seen again in {VERIFY_STEPS} steps at {distance_m:.2} m"),
                 );
                 return Assessment::GiveUp;
             }
-            let summary = if verifying {
+            let summary = if sgnav {
                 format!("re-perceiving {}: accumulating credibility", obj.label)
             } else {
-                format!(
-                    "re-observing {} ({} of {min_obs} sightings needed)",
-                    obj.label, obj.observations
-                )
+                format!("re-observing {} ({min_obs} sightings needed)", obj.label)
             };
             return Assessment::Verify { summary };
         }
@@ -320,6 +458,7 @@ impl GoalTracker {
         if w.since > APPROACH_PATIENCE_STEPS {
             self.reject(
                 obj.id,
+                RejectionCause::Unreachable,
                 format!("no progress toward it for {APPROACH_PATIENCE_STEPS} steps"),
             );
             return Assessment::GiveUp;
@@ -327,26 +466,47 @@ impl GoalTracker {
         Assessment::Approach
     }
 
-    /// The best candidate as the decision reports it, with its belief state.
+    fn stop_reason(&self, obj: &GoalObject, distance_m: f32) -> String {
+        let e = self
+            .tracks
+            .get(&obj.id)
+            .map(|t| t.evidence)
+            .unwrap_or_default();
+        match self.p.policy {
+            Policy::Sgnav if e.credibility >= self.p.credibility_threshold => format!(
+                "found {}: credibility reached {:.2} ({:.2} over {} views), {distance_m:.2} m away",
+                obj.label, self.p.credibility_threshold, e.credibility, e.views
+            ),
+            Policy::Sgnav => format!(
+                "found {}: seen clearly from {} views, {distance_m:.2} m away",
+                obj.label, e.clear_views
+            ),
+            _ => format!(
+                "found {}: seen in {} frames, {distance_m:.2} m away",
+                obj.label, e.sightings
+            ),
+        }
+    }
+
+    /// The best candidate as the decision reports it, with its belief state: credibility
+    /// and S_thres with the views for `sgnav`, sightings and the sightings needed otherwise.
     pub fn candidate_info(&self, xy: [f32; 2]) -> Option<GoalCandidate> {
         let o = self.best(xy)?;
+        let e = self
+            .tracks
+            .get(&o.id)
+            .map(|t| t.evidence)
+            .unwrap_or_default();
         let (credibility, threshold, observations) = match self.p.policy {
-            Policy::Sgnav => {
-                let (n, c) = match &self.state {
-                    State::Pursuing {
-                        id,
-                        evidence: Some(e),
-                        ..
-                    } if *id == o.id => (e.observations, e.credibility),
-                    _ if self.believed.contains(&o.id) => (0, self.p.credibility_threshold),
-                    _ => (0, 0.0),
-                };
-                (f64::from(c), f64::from(self.p.credibility_threshold), n)
-            }
+            Policy::Sgnav => (
+                f64::from(e.credibility),
+                f64::from(self.p.credibility_threshold),
+                e.views,
+            ),
             _ => (
-                f64::from(o.observations),
+                f64::from(e.sightings),
                 f64::from(self.p.goal_min_observations),
-                o.observations,
+                e.sightings,
             ),
         };
         Some(GoalCandidate {
@@ -361,127 +521,48 @@ impl GoalTracker {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// Top-down gap between two candidates' footprints (0 when they overlap).
+fn boxes_gap_m(a: &GoalObject, b: &GoalObject) -> f32 {
+    let dx = (a.min_m[0] - b.max_m[0])
+        .max(b.min_m[0] - a.max_m[0])
+        .max(0.0);
+    let dy = (a.min_m[1] - b.max_m[1])
+        .max(b.min_m[1] - a.max_m[1])
+        .max(0.0);
+    (dx * dx + dy * dy).sqrt()
+}
 
-    fn params(policy: Policy) -> GoalParams {
-        GoalParams {
-            policy,
-            goal_min_observations: 2,
-            goal_min_score: 0.3,
-            credibility_threshold: 0.8,
-            max_verify_observations: 10,
-        }
-    }
+/// Seen clearly from enough views, with few misses: believed whatever the context.
+fn clearly_seen(e: &Evidence) -> bool {
+    e.clear_views >= CLEAR_VIEWS && e.clear_views >= 2 * e.misses
+}
 
-    fn bed(id: u32, observations: u32, last_step: u64) -> GoalObject {
-        GoalObject {
-            id,
-            node_id: format!("obj-{id}"),
-            label: "bed".into(),
-            centroid_m: [2.0, 0.0, 0.3],
-            min_m: [1.5, -0.5, 0.0],
-            max_m: [2.5, 0.5, 0.6],
-            observations,
-            confidence: 0.9,
-            last_step,
-            confirmed: true,
-        }
-    }
-
-    fn tracker(policy: Policy, objects: Vec<GoalObject>) -> GoalTracker {
-        let mut t = GoalTracker::new(params(policy), "bed".into());
-        t.candidates = objects;
-        t
-    }
-
-    #[test]
-    fn sightings_rule_stops_only_when_believed_and_close() {
-        let mut t = tracker(Policy::Fbe, vec![bed(1, 1, 5)]);
-        let o = t.best([0.0, 0.0]).cloned().unwrap();
-        assert_eq!(t.assess(&o, 3.0, 0.85, 5, &[]), Assessment::Approach);
-        assert!(matches!(
-            t.assess(&o, 0.5, 0.85, 5, &[]),
-            Assessment::Verify { .. }
-        ));
-        let seen_twice = bed(1, 2, 6);
-        assert!(matches!(
-            t.assess(&seen_twice, 0.5, 0.85, 6, &[]),
-            Assessment::Stop { .. }
-        ));
-    }
-
-    #[test]
-    fn a_candidate_not_seen_again_up_close_is_rejected_and_reported() {
-        let mut t = tracker(Policy::SgnavNoRp, vec![bed(1, 1, 5)]);
-        let o = t.best([0.0, 0.0]).cloned().unwrap();
-        let outcomes: Vec<Assessment> = (6..=12).map(|s| t.assess(&o, 0.5, 0.85, s, &[])).collect();
-        assert_eq!(outcomes.last(), Some(&Assessment::GiveUp));
-        assert_eq!(
-            outcomes
-                .iter()
-                .filter(|a| **a == Assessment::GiveUp)
-                .count(),
-            1
-        );
-        let r = t.take_rejections();
-        assert_eq!(r.len(), 1);
-        assert!(r[0].reason.contains("not seen again"), "{}", r[0].reason);
-        assert!(t.take_rejections().is_empty());
-        assert!(t.best([0.0, 0.0]).is_none(), "rejected for good");
-        let (active, gone) = t.positions();
-        assert!(active.is_empty() && gone.len() == 1);
-    }
-
-    #[test]
-    fn an_approach_without_progress_gives_up() {
-        let mut t = tracker(Policy::Fbe, vec![bed(1, 3, 1)]);
-        let o = t.best([0.0, 0.0]).cloned().unwrap();
-        let mut last = Assessment::Approach;
-        for s in 0..=APPROACH_PATIENCE_STEPS + 1 {
-            last = t.assess(&o, 4.0, 0.85, u64::from(s), &[]);
-        }
-        assert_eq!(last, Assessment::GiveUp);
-    }
-
-    #[test]
-    fn reperception_accumulates_and_rejects_after_n_max() {
-        // No scene context: each sighting adds C_k times the neutral support (1/3).
-        let mut t = tracker(Policy::Sgnav, vec![bed(1, 1, 0)]);
-        let mut outcomes = Vec::new();
-        for step in 1..=10 {
-            let o = bed(1, 1, step);
-            outcomes.push(t.assess(&o, 3.0, 0.85, step, &[]));
-            // Until it is believed (third sighting), every frame re-perceives it.
-            assert_eq!(t.take_reperceived(), step <= 3, "step {step}");
-            if step == 1 {
-                let c = t.candidate_info([0.0, 0.0]).unwrap();
-                assert!(
-                    (c.credibility - 0.9 / 3.0).abs() < 1e-6,
-                    "{}",
-                    c.credibility
-                );
-                assert_eq!(c.observations, 1);
+/// Why the evidence rejects a candidate now, if it does.
+fn verification_failure(p: &GoalParams, e: &Evidence) -> Option<String> {
+    match p.policy {
+        Policy::Sgnav => {
+            let believed = (e.views >= p.min_views && e.credibility >= p.credibility_threshold)
+                || clearly_seen(e);
+            if e.credibility <= -p.credibility_threshold {
+                Some(format!(
+                    "credibility fell to {:.2}: {} misses against {} sightings",
+                    e.credibility, e.misses, e.sightings
+                ))
+            } else if !believed && e.frames >= p.max_verify_observations {
+                Some(format!(
+                    "credibility {:.2} below {:.2} ({} views) after {} observations",
+                    e.credibility, p.credibility_threshold, e.views, e.frames
+                ))
+            } else {
+                None
             }
         }
-        // 0.3 per frame reaches 0.8 on the third sighting.
-        assert_eq!(outcomes[0], Assessment::Approach);
-        assert_eq!(outcomes[2], Assessment::Approach);
-        let o = bed(1, 1, 11);
-        assert!(matches!(
-            t.assess(&o, 0.5, 0.85, 11, &[]),
-            Assessment::Stop { .. }
-        ));
-        // A candidate never seen again runs out of observations.
-        let mut t = tracker(Policy::Sgnav, vec![bed(2, 1, 0)]);
-        let o = bed(2, 1, 0);
-        let last = (1..=10).map(|s| t.assess(&o, 3.0, 0.85, s, &[])).last();
-        assert_eq!(last, Some(Assessment::GiveUp));
-        assert!(
-            t.take_rejections()[0]
-                .reason
-                .contains("after 10 observations")
-        );
+        _ if e.misses_in_row >= STALE_MISSES => Some(format!(
+            "not detected in {STALE_MISSES} frames in a row where it should be visible"
+        )),
+        _ => None,
     }
 }
+
+#[cfg(test)]
+mod tests;

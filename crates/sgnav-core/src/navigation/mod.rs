@@ -20,10 +20,11 @@ mod navigator;
 pub mod planning;
 mod policy;
 pub mod stuck;
+pub mod visibility;
 
 pub use decision::{
     Action, Decision, Explanation, FrontierInfo, GoalCandidate, GoalRejection, Mode,
-    SubgraphExplanation, Target, TargetKind, Timings,
+    RejectionCause, SubgraphExplanation, Target, TargetKind, Timings,
 };
 pub use goal::{GoalObject, best_candidate};
 pub use navigator::{Ingested, MapImage, NavParams, Navigator};

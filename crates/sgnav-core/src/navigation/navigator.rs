@@ -15,6 +15,7 @@ use super::mapper::{Mapper, MapperParams};
 use super::planning::{PlanningMask, approach_cell, reachable_frontiers};
 use super::policy::Policy;
 use super::stuck::look_around_actions;
+use super::visibility;
 use crate::geom::{Intrinsics, PlanarPose, wrap_angle_rad};
 use crate::graph::{GraphConfig, OnlineGraph, RelationBatch, RoomQuestion, SceneGraph};
 use crate::mapping::{self, FmmWorkspace, GridSpec, IntegrateParams};
@@ -51,6 +52,11 @@ pub struct NavParams {
     /// Re-perception: credibility needed (S_thres) within this many observations (N_max).
     pub credibility_threshold: f32,
     pub max_verify_observations: u32,
+    /// Re-perception (`sgnav`): distinct views a candidate needs besides S_thres.
+    pub reperception_min_views: u32,
+    /// Weight of the travel term in the scene-graph policies' frontier utility (0: the
+    /// paper's P_fro alone).
+    pub frontier_travel_weight: f32,
     pub graph: GraphConfig,
 }
 
@@ -137,10 +143,16 @@ impl Navigator {
                 goal_min_score: p.goal_min_score,
                 credibility_threshold: p.credibility_threshold,
                 max_verify_observations: p.max_verify_observations,
+                min_views: p.reperception_min_views,
             },
             goal_canonical.clone(),
         );
-        let frontiers = FrontierSelector::new(p.policy, p.seed, p.min_frontier_distance_m);
+        let frontiers = FrontierSelector::new(
+            p.policy,
+            p.seed,
+            p.min_frontier_distance_m,
+            p.frontier_travel_weight,
+        );
         Ok(Self {
             p,
             mapper,
@@ -230,6 +242,18 @@ impl Navigator {
             && let Some(grid) = self.mapper.grid()
         {
             self.graph.update(frame, &self.p.camera, grid, self.step);
+            self.goals.refresh(&self.graph);
+            let camera = self.p.camera;
+            self.goals.note_visibility(self.step, |o| {
+                visibility::should_be_visible(
+                    &camera,
+                    &frame.pose,
+                    &frame.depth,
+                    o.centroid_m,
+                    o.min_m,
+                    o.max_m,
+                )
+            });
         }
         let graph_ms = graph_started.elapsed().as_secs_f64() * 1000.0;
         Ingested {
@@ -293,6 +317,9 @@ impl Navigator {
     pub fn conclude(&mut self, ingested: Ingested) -> Decision {
         let plan_started = Instant::now();
         let map_ok = ingested.map_ok.is_ok();
+        if map_ok {
+            self.goals.observe(self.step, ingested.pose, &self.scores);
+        }
         let mut decision = match ingested.map_ok {
             Ok(()) => self.decide(ingested.pose),
             Err(reason) => self.finish(reason),
@@ -407,9 +434,7 @@ impl Navigator {
         let dist_m = obj.footprint_distance_m(pose.xy_m);
         let stop_m =
             (self.p.success_distance_m - STOP_MARGIN_M).max(self.p.success_distance_m * 0.5);
-        let assessment = self
-            .goals
-            .assess(&obj, dist_m, stop_m, self.step, &self.scores);
+        let assessment = self.goals.assess(&obj, dist_m, stop_m, self.step);
         let target = Target {
             kind: TargetKind::Object,
             frontier_id: None,
@@ -521,7 +546,7 @@ impl Navigator {
             node_id: None,
             position: Some([f64::from(chosen.cell_m[0]), f64::from(chosen.cell_m[1])]),
             distance_m: Some(f64::from(chosen.distance_m)),
-            score: Some(self.frontiers.score(&self.scores, &chosen)),
+            score: Some(self.frontiers.score(&self.scores, &candidates, &chosen)),
             reason: reason.clone(),
         };
         let mut d = decision(action, Mode::Explore, target, path, reason.clone());
@@ -531,7 +556,7 @@ impl Navigator {
                 id: c.id,
                 position: [f64::from(c.cell_m[0]), f64::from(c.cell_m[1])],
                 distance_m: f64::from(c.distance_m),
-                score: self.frontiers.score(&self.scores, c),
+                score: self.frontiers.score(&self.scores, &candidates, c),
             })
             .collect();
         if self.uses_scene_graph() && !self.scores.is_empty() {

@@ -99,8 +99,17 @@ impl<T> Judged<T> {
 pub struct CotAnswer {
     /// Predicted distance from the subgraph to the goal; P_sub = 1 / distance.
     pub distance_m: f32,
-    /// The steps' reasoning, for explanations.
+    /// The reasoning in one sentence, for explanations.
     pub reason: String,
+    /// The chain's questions and answers, in order (four for the paper's chain).
+    pub steps: Vec<CotStep>,
+}
+
+/// One step of a chain of thought: what was asked and what came back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CotStep {
+    pub question: String,
+    pub answer: String,
 }
 
 /// Answers every question the graph has queued, relation batches and room types, with

@@ -6,7 +6,7 @@
 //! Answers are cached by subgraph signature, so only subgraphs whose content changed are
 //! asked again.
 
-use super::{CotAnswer, Reasoner};
+use super::{CotAnswer, CotStep, Reasoner};
 use crate::geom::distance_m;
 use crate::graph::{EdgeKind, NodeKind, Provenance, Subgraph};
 use std::collections::BTreeMap;
@@ -36,6 +36,8 @@ pub struct SubgraphScore {
     pub distance_m: f32,
     pub p_sub: f32,
     pub reason: String,
+    /// The chain of thought's questions and answers, in order.
+    pub steps: Vec<CotStep>,
     pub nodes: Vec<String>,
     pub edges: Vec<String>,
     pub signature: u64,
@@ -74,10 +76,41 @@ pub fn describe_edges(sg: &Subgraph) -> Vec<String> {
         .collect()
 }
 
-/// The four steps of the paper's hierarchical chain of thought, answered by `reasoner`:
-/// (1) the typical distance between the centre object and the goal; (2) a question about
-/// the subgraph, naming its object most tied to the goal; (3) the answer read off the
-/// subgraph's nodes and edges (and its room); (4) the subgraph's distance to the goal.
+/// How strongly an edge ties a neighbour to the centre, for reading the subgraph's context:
+/// objects in contact (on, under, inside) belong to one arrangement, objects facing each
+/// other across a room less so.
+fn relation_weight(relation: Option<&str>) -> f32 {
+    match relation {
+        Some("on" | "under" | "inside" | "contains" | "above" | "below") => 1.0,
+        Some("next to" | "near") => 0.8,
+        Some(_) => 0.6,
+        None => 0.5,
+    }
+}
+
+/// Context weight below which the subgraph says nothing about its room.
+const MIN_CONTEXT_WEIGHT: f32 = 0.5;
+
+/// The paper's four-step hierarchical chain of thought, answered from `reasoner`'s knowledge
+/// and the subgraph itself:
+///
+/// 1. *How far is a goal from the centre object?* The knowledge's typical distance d₁.
+/// 2. *The questions this subgraph raises*: which room it is in, whether a neighbour is
+///    something that goes with the goal, and what the whole arrangement (neighbours by
+///    relation, the members of its groups) says about the room.
+/// 3. *The answers, read off the subgraph*: the room node's type and its prior for the goal;
+///    the neighbour that brings the goal nearest, d_n = d(n, goal) + its distance to the
+///    centre, with the relation that links them; and the room type the arrangement implies,
+///    each label weighted by how tightly its relation ties it to the centre (in contact 1.0,
+///    next to 0.8, facing 0.6, group members 0.5), with that room's prior for the goal.
+/// 4. *The subgraph's distance to the goal*: d = min(d₁, d_n) · (1.5 − p), where p blends the
+///    room node's prior and the arrangement's (weighted by their confidences), so a room
+///    that usually holds the goal halves the estimate and one that never does raises it by
+///    half.
+///
+/// So relations and groups change the score when they carry information: a sink next to a
+/// bathtub implies a bathroom (a toilet is near), a sink next to a stove a kitchen (it is
+/// not), whatever the segmentation typed the room as.
 pub fn table_chain_of_thought<R: Reasoner + ?Sized>(
     reasoner: &R,
     sg: &Subgraph,
@@ -85,62 +118,146 @@ pub fn table_chain_of_thought<R: Reasoner + ?Sized>(
 ) -> CotAnswer {
     let center = sg.center_label.as_str();
     let d_center = reasoner.distance_m(center, goal).max(MIN_DISTANCE_M);
+    let mut steps = vec![CotStep {
+        question: format!("How far is a {goal} from a {center}, usually?"),
+        answer: format!("about {d_center:.1} m"),
+    }];
     let center_xy = sg
         .nodes
         .first()
         .map(|n| [n.position[0], n.position[1]])
         .unwrap_or([0.0, 0.0]);
-    // Step 2: the neighbour that would bring the goal closest is what to ask about.
-    let mut best_neighbor: Option<(f32, &str, Option<&str>)> = None;
-    for n in sg
-        .nodes
-        .iter()
-        .skip(1)
-        .filter(|n| n.kind == NodeKind::Object)
-    {
-        let gap = ((n.position[0] - center_xy[0]).powi(2) + (n.position[1] - center_xy[1]).powi(2))
-            .sqrt() as f32;
-        let via = reasoner.distance_m(&n.label, goal) + gap;
-        let relation = sg
-            .edges
+    let relation_to_center = |id: &str| {
+        sg.edges
             .iter()
             .find(|e| {
                 e.kind != EdgeKind::Affiliation
-                    && ((e.source == sg.center && e.target == n.id)
-                        || (e.target == sg.center && e.source == n.id))
+                    && ((e.source == sg.center && e.target == id)
+                        || (e.target == sg.center && e.source == id))
             })
-            .map(|e| e.relation.as_str());
-        if best_neighbor.is_none_or(|(d, _, _)| via < d) {
-            best_neighbor = Some((via, n.label.as_str(), relation));
+            .map(|e| e.relation.as_str())
+    };
+    // The neighbour that brings the goal nearest, and the arrangement's labels.
+    let mut best_neighbor: Option<(f32, &str, Option<&str>)> = None;
+    let mut context: BTreeMap<String, f32> = BTreeMap::new();
+    *context.entry(center.to_string()).or_default() += 1.0;
+    for n in sg.nodes.iter().skip(1) {
+        match n.kind {
+            NodeKind::Object => {
+                let gap = ((n.position[0] - center_xy[0]).powi(2)
+                    + (n.position[1] - center_xy[1]).powi(2))
+                .sqrt() as f32;
+                let via = reasoner.distance_m(&n.label, goal) + gap;
+                let relation = relation_to_center(&n.id);
+                *context.entry(n.label.clone()).or_default() += relation_weight(relation);
+                if best_neighbor.is_none_or(|(d, _, _)| via < d) {
+                    best_neighbor = Some((via, n.label.as_str(), relation));
+                }
+            }
+            NodeKind::Group => {
+                // A group's label names its members ("dining table + chair + chair").
+                for member in n.label.split(" + ").filter(|m| !m.is_empty()) {
+                    *context.entry(member.to_string()).or_default() += relation_weight(None);
+                }
+            }
+            NodeKind::Room => {}
         }
     }
     let room = sg.nodes.iter().find(|n| n.kind == NodeKind::Room);
-    let mut distance_m = d_center;
-    let mut reason = format!("a {goal} is typically {d_center:.1} m from a {center}");
-    // Step 3: answers from the subgraph.
-    if let Some((via, label, relation)) = best_neighbor {
-        match relation {
-            Some(rel) => reason.push_str(&format!("; the {center} has a {label} {rel} it")),
-            None => reason.push_str(&format!("; a {label} is nearby")),
-        }
-        if via < distance_m {
-            distance_m = via;
-            reason.push_str(&format!(", which puts the {goal} about {via:.1} m away"));
-        }
+    let mut questions = Vec::new();
+    if room.is_some() {
+        questions.push(format!("Which room is the {center} in?"));
     }
-    if let Some(room) = room {
-        let prior = reasoner.room_prior(&room.label, goal).clamp(0.0, 1.0);
-        // Step 4: a room that usually holds the goal pulls the estimate in, one that
-        // rarely does pushes it out (x0.5 .. x1.5).
-        distance_m *= 1.5 - prior;
-        reason.push_str(&format!(
-            "; it is in a {} (prior {prior:.2} for a {goal})",
-            room.label
+    questions.push(format!(
+        "Is the {center} next to something that goes with a {goal}?"
+    ));
+    questions.push(format!(
+        "What room do the {center} and what surrounds it make?"
+    ));
+    steps.push(CotStep {
+        question: format!("What to ask about the {center} to place a {goal}?"),
+        answer: questions.join(" "),
+    });
+    // Step 3: the answers.
+    let mut answers = Vec::new();
+    let room_evidence = room.map(|r| {
+        let prior = reasoner.room_prior(&r.label, goal).clamp(0.0, 1.0);
+        answers.push(format!(
+            "It is in a {} (a {goal} is there with prior {prior:.2}).",
+            r.label
         ));
+        (prior, r.confidence.clamp(0.0, 1.0) as f32)
+    });
+    let mut support_m = d_center;
+    match best_neighbor {
+        Some((via, label, relation)) => {
+            let how = match relation {
+                Some(rel) => format!("a {label} {rel} it"),
+                None => format!("a {label} near it"),
+            };
+            if via < d_center {
+                support_m = via;
+                answers.push(format!(
+                    "Yes: {how}, which puts a {goal} about {via:.1} m away."
+                ));
+            } else {
+                answers.push(format!("Not closer: {how} ({via:.1} m from a {goal})."));
+            }
+        }
+        None => answers.push("No neighbours are known yet.".to_string()),
     }
+    let weighted: Vec<String> = context
+        .iter()
+        .filter(|(_, w)| **w >= MIN_CONTEXT_WEIGHT)
+        .map(|(l, _)| l.clone())
+        .collect();
+    let context_evidence = if weighted.len() >= 2 {
+        reasoner.room_type(&weighted).map(|(room_type, confidence)| {
+            let prior = reasoner.room_prior(&room_type, goal).clamp(0.0, 1.0);
+            answers.push(format!(
+                "Together they look like a {room_type} ({confidence:.2}), where a {goal} has prior {prior:.2}."
+            ));
+            (prior, confidence.clamp(0.0, 1.0))
+        })
+    } else {
+        None
+    };
+    if context_evidence.is_none() {
+        answers.push("Too little around it to tell the room.".to_string());
+    }
+    steps.push(CotStep {
+        question: "Answer from the subgraph's nodes, relations and groups.".to_string(),
+        answer: answers.join(" "),
+    });
+    // Step 4: the distance, from the answers.
+    let blended = [room_evidence, context_evidence]
+        .into_iter()
+        .flatten()
+        .fold((0.0f32, 0.0f32), |(pw, w), (p, c)| (pw + p * c, w + c));
+    let distance_m = match blended {
+        (pw, w) if w > 0.0 => support_m * (1.5 - pw / w),
+        _ => support_m,
+    }
+    .max(MIN_DISTANCE_M);
+    let reason = match blended {
+        (pw, w) if w > 0.0 => format!(
+            "{support_m:.1} m from the nearest support, times {:.2} for the room evidence (prior {:.2})",
+            1.5 - pw / w,
+            pw / w
+        ),
+        _ => format!("{support_m:.1} m from the nearest support; no room evidence"),
+    };
+    steps.push(CotStep {
+        question: format!("How far is this subgraph from a {goal}?"),
+        answer: format!("about {distance_m:.1} m: {reason}"),
+    });
     CotAnswer {
-        distance_m: distance_m.max(MIN_DISTANCE_M),
-        reason,
+        distance_m,
+        reason: format!(
+            "a {goal} is typically {d_center:.1} m from a {center}; {}",
+            steps.get(2).map(|s| s.answer.as_str()).unwrap_or_default()
+        ),
+        steps,
     }
 }
 
@@ -193,6 +310,7 @@ impl CotCache {
                 distance_m: clamp_distance_m(answer.value.distance_m),
                 p_sub: 1.0 / clamp_distance_m(answer.value.distance_m),
                 reason: answer.value.reason,
+                steps: answer.value.steps,
                 nodes: sg.nodes.iter().map(|n| n.label.clone()).collect(),
                 edges: describe_edges(sg),
                 signature: sg.signature,
@@ -357,6 +475,89 @@ mod tests {
         assert!(
             context_support(&scores, [0.0, 0.5], "obj-1")
                 < context_support(&scores, [0.0, 0.5], "obj-9")
+        );
+    }
+
+    fn with_neighbor(mut sg: Subgraph, id: &str, label: &str, xy: [f64; 2], rel: &str) -> Subgraph {
+        sg.nodes.push(node(id, NodeKind::Object, label, xy));
+        sg.edges.push(GraphEdge {
+            source: id.into(),
+            target: sg.center.clone(),
+            kind: EdgeKind::Spatial,
+            relation: rel.into(),
+            range: crate::graph::EdgeRange::Short,
+            provenance: Provenance::Rule,
+        });
+        sg
+    }
+
+    #[test]
+    fn chain_has_four_steps_and_relations_change_the_distance() {
+        let r = EmbeddedReasoner::builtin().unwrap();
+        // The same sink in an untyped room: next to a bathtub it implies a bathroom, next
+        // to a stove a kitchen, and only the first brings a toilet near.
+        let bath = with_neighbor(
+            subgraph("obj-1", "sink", [0.0, 0.0], None, 1),
+            "obj-2",
+            "bathtub",
+            [0.8, 0.0],
+            "next to",
+        );
+        let kitchen = with_neighbor(
+            subgraph("obj-1", "sink", [0.0, 0.0], None, 2),
+            "obj-3",
+            "stove",
+            [0.8, 0.0],
+            "next to",
+        );
+        let a = table_chain_of_thought(&r, &bath, "toilet");
+        let b = table_chain_of_thought(&r, &kitchen, "toilet");
+        assert_eq!(a.steps.len(), 4, "{a:?}");
+        assert!(
+            a.steps
+                .iter()
+                .all(|s| !s.question.is_empty() && !s.answer.is_empty())
+        );
+        assert!(a.steps[2].answer.contains("bathroom"), "{:?}", a.steps[2]);
+        assert!(b.steps[2].answer.contains("kitchen"), "{:?}", b.steps[2]);
+        assert!(a.distance_m < b.distance_m, "{a:?}\n{b:?}");
+        // Without any neighbour the room cannot be told: the estimate is the bare distance.
+        let alone = table_chain_of_thought(
+            &r,
+            &subgraph("obj-1", "sink", [0.0, 0.0], None, 3),
+            "toilet",
+        );
+        assert!(
+            alone.steps[2].answer.contains("Too little"),
+            "{:?}",
+            alone.steps[2]
+        );
+    }
+
+    #[test]
+    fn a_group_of_chairs_around_a_table_places_a_dining_room() {
+        let r = EmbeddedReasoner::builtin().unwrap();
+        let mut sg = subgraph("obj-1", "table", [0.0, 0.0], None, 1);
+        let plain = table_chain_of_thought(&r, &sg, "chair");
+        sg.nodes.push(node(
+            "group-1",
+            NodeKind::Group,
+            "dining table + chair + chair",
+            [0.0, 0.0],
+        ));
+        let grouped = table_chain_of_thought(&r, &sg, "chair");
+        assert_ne!(
+            plain.distance_m, grouped.distance_m,
+            "{plain:?}\n{grouped:?}"
+        );
+        assert!(
+            grouped.distance_m < plain.distance_m,
+            "{plain:?}\n{grouped:?}"
+        );
+        assert!(
+            grouped.steps[2].answer.contains("dining"),
+            "{:?}",
+            grouped.steps[2]
         );
     }
 }

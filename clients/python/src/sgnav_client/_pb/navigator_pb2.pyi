@@ -247,20 +247,30 @@ class Target(_message.Message):
     def __init__(self, kind: _Optional[str] = ..., frontier_id: _Optional[int] = ..., position: _Optional[_Union[Point2, _Mapping]] = ..., distance_m: _Optional[float] = ..., score: _Optional[float] = ..., reason: _Optional[str] = ..., node_id: _Optional[str] = ...) -> None: ...
 
 class SubgraphExplanation(_message.Message):
-    __slots__ = ("center", "nodes", "edges", "distance_m", "reason", "provenance")
+    __slots__ = ("center", "nodes", "edges", "distance_m", "reason", "provenance", "steps")
     CENTER_FIELD_NUMBER: _ClassVar[int]
     NODES_FIELD_NUMBER: _ClassVar[int]
     EDGES_FIELD_NUMBER: _ClassVar[int]
     DISTANCE_M_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
     PROVENANCE_FIELD_NUMBER: _ClassVar[int]
+    STEPS_FIELD_NUMBER: _ClassVar[int]
     center: str
     nodes: _containers.RepeatedScalarFieldContainer[str]
     edges: _containers.RepeatedScalarFieldContainer[str]
     distance_m: float
     reason: str
     provenance: str
-    def __init__(self, center: _Optional[str] = ..., nodes: _Optional[_Iterable[str]] = ..., edges: _Optional[_Iterable[str]] = ..., distance_m: _Optional[float] = ..., reason: _Optional[str] = ..., provenance: _Optional[str] = ...) -> None: ...
+    steps: _containers.RepeatedCompositeFieldContainer[ReasoningStep]
+    def __init__(self, center: _Optional[str] = ..., nodes: _Optional[_Iterable[str]] = ..., edges: _Optional[_Iterable[str]] = ..., distance_m: _Optional[float] = ..., reason: _Optional[str] = ..., provenance: _Optional[str] = ..., steps: _Optional[_Iterable[_Union[ReasoningStep, _Mapping]]] = ...) -> None: ...
+
+class ReasoningStep(_message.Message):
+    __slots__ = ("question", "answer")
+    QUESTION_FIELD_NUMBER: _ClassVar[int]
+    ANSWER_FIELD_NUMBER: _ClassVar[int]
+    question: str
+    answer: str
+    def __init__(self, question: _Optional[str] = ..., answer: _Optional[str] = ...) -> None: ...
 
 class Explanation(_message.Message):
     __slots__ = ("summary", "subgraphs")
@@ -289,16 +299,18 @@ class GoalCandidate(_message.Message):
     def __init__(self, node_id: _Optional[str] = ..., label: _Optional[str] = ..., credibility: _Optional[float] = ..., threshold: _Optional[float] = ..., observations: _Optional[int] = ..., position: _Optional[_Union[Point2, _Mapping]] = ..., distance_m: _Optional[float] = ...) -> None: ...
 
 class GoalRejection(_message.Message):
-    __slots__ = ("node_id", "label", "position", "reason")
+    __slots__ = ("node_id", "label", "position", "reason", "cause")
     NODE_ID_FIELD_NUMBER: _ClassVar[int]
     LABEL_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
+    CAUSE_FIELD_NUMBER: _ClassVar[int]
     node_id: str
     label: str
     position: Point2
     reason: str
-    def __init__(self, node_id: _Optional[str] = ..., label: _Optional[str] = ..., position: _Optional[_Union[Point2, _Mapping]] = ..., reason: _Optional[str] = ...) -> None: ...
+    cause: str
+    def __init__(self, node_id: _Optional[str] = ..., label: _Optional[str] = ..., position: _Optional[_Union[Point2, _Mapping]] = ..., reason: _Optional[str] = ..., cause: _Optional[str] = ...) -> None: ...
 
 class FrontierInfo(_message.Message):
     __slots__ = ("id", "position", "distance_m", "score")

@@ -1,0 +1,310 @@
+//! Goal tracker rules, frame by frame: sightings, misses, views, belief, rejection and
+//! re-opening, per policy.
+
+use super::*;
+
+fn params(policy: Policy) -> GoalParams {
+    GoalParams {
+        policy,
+        goal_min_observations: 2,
+        goal_min_score: 0.3,
+        credibility_threshold: 0.8,
+        max_verify_observations: 10,
+        min_views: 3,
+    }
+}
+
+/// A bed 2 m ahead, seen as a bed at `seen` (if any) with `score`.
+fn bed(id: u32, seen: Option<u64>, score: f32) -> GoalObject {
+    GoalObject {
+        id,
+        node_id: format!("obj-{id}"),
+        label: "bed".into(),
+        centroid_m: [2.0, 0.0, 0.3],
+        min_m: [1.5, -0.5, 0.0],
+        max_m: [2.5, 0.5, 0.6],
+        observations: 1,
+        confidence: score,
+        last_step: seen.unwrap_or(0),
+        confirmed: true,
+        goal_seen_step: seen,
+        goal_score: score,
+        other_label_step: None,
+    }
+}
+
+fn pose(x_m: f32) -> PlanarPose {
+    PlanarPose {
+        xy_m: [x_m, 0.0],
+        yaw_rad: 0.0,
+    }
+}
+
+struct Script {
+    t: GoalTracker,
+    step: u64,
+}
+
+impl Script {
+    fn new(policy: Policy) -> Self {
+        Self {
+            t: GoalTracker::new(params(policy), "bed".into()),
+            step: 0,
+        }
+    }
+
+    /// One frame: the bed is `seen` (with `score`) or not, should be `visible` or not, the
+    /// agent at `x_m`; returns the assessment at `distance_m` (stop within 0.85 m).
+    fn frame(
+        &mut self,
+        seen: bool,
+        score: f32,
+        visible: bool,
+        x_m: f32,
+        distance_m: f32,
+    ) -> Assessment {
+        self.step += 1;
+        let step = self.step;
+        let o = bed(1, seen.then_some(step), score);
+        self.t.candidates = vec![o.clone()];
+        self.t.note_visibility(step, |_| visible);
+        self.t.observe(step, pose(x_m), &[]);
+        self.t.assess(&o, distance_m, 0.85, step)
+    }
+}
+
+#[test]
+fn sightings_rule_stops_only_when_believed_and_close() {
+    let mut s = Script::new(Policy::Fbe);
+    assert_eq!(s.frame(true, 0.9, true, 0.0, 3.0), Assessment::Approach);
+    assert!(matches!(
+        s.frame(false, 0.0, false, 0.0, 0.5),
+        Assessment::Verify { .. }
+    ));
+    assert!(matches!(
+        s.frame(true, 0.9, true, 0.0, 0.5),
+        Assessment::Stop { .. }
+    ));
+}
+
+#[test]
+fn a_label_seen_briefly_and_then_never_while_in_view_is_rejected_without_rp() {
+    for policy in [Policy::Fbe, Policy::SgnavNoRp, Policy::RandomFrontier] {
+        let mut s = Script::new(policy);
+        // Three sightings from afar, then the object stays in view, never detected again.
+        for x in 0..3 {
+            assert_eq!(
+                s.frame(true, 0.9, true, x as f32 * 0.25, 3.0),
+                Assessment::Approach
+            );
+        }
+        let outcomes: Vec<Assessment> = (0..STALE_MISSES)
+            .map(|i| s.frame(false, 0.0, true, 1.0 + i as f32 * 0.25, 0.5))
+            .collect();
+        assert!(
+            outcomes
+                .iter()
+                .all(|a| !matches!(a, Assessment::Stop { .. })),
+            "{policy:?}: {outcomes:?}"
+        );
+        assert_eq!(outcomes.last(), Some(&Assessment::GiveUp), "{policy:?}");
+        let r = s.t.take_rejections();
+        assert_eq!(r.len(), 1, "{policy:?}");
+        assert_eq!(r[0].cause, RejectionCause::Verification);
+        assert!(r[0].reason.contains("should be visible"), "{}", r[0].reason);
+        assert!(s.t.best([0.0, 0.0]).is_none(), "rejected");
+        let (active, gone) = s.t.positions();
+        assert!(active.is_empty() && gone.len() == 1);
+    }
+}
+
+#[test]
+fn with_rp_a_brief_label_loses_its_credibility_before_arrival() {
+    let mut s = Script::new(Policy::Sgnav);
+    for x in 0..3 {
+        s.frame(true, 0.9, true, x as f32 * 0.25, 3.0);
+    }
+    // Believed from afar (1.35 from three views), but every frame of the approach that
+    // should see it and does not takes 0.25 away: not believed on arrival, then rejected.
+    let outcomes: Vec<Assessment> = (0..7)
+        .map(|i| {
+            s.frame(
+                false,
+                0.0,
+                true,
+                1.0 + i as f32 * 0.25,
+                3.0 - i as f32 * 0.4,
+            )
+        })
+        .collect();
+    assert!(
+        outcomes
+            .iter()
+            .all(|a| !matches!(a, Assessment::Stop { .. })),
+        "{outcomes:?}"
+    );
+    assert_eq!(outcomes.last(), Some(&Assessment::GiveUp), "{outcomes:?}");
+    assert!(
+        s.t.take_rejections()[0]
+            .reason
+            .contains("after 10 observations")
+    );
+}
+
+#[test]
+fn frames_that_cannot_see_it_say_nothing() {
+    let mut s = Script::new(Policy::Fbe);
+    s.frame(true, 0.9, true, 0.0, 3.0);
+    // Out of view for many frames: no miss is charged, so it is still a candidate.
+    for _ in 0..20 {
+        assert_eq!(s.frame(false, 0.0, false, 0.0, 3.0), Assessment::Approach);
+    }
+    assert!(s.t.take_rejections().is_empty());
+}
+
+#[test]
+fn a_candidate_not_seen_again_up_close_is_rejected_and_reported() {
+    let mut s = Script::new(Policy::SgnavNoRp);
+    s.frame(true, 0.9, true, 0.0, 0.5);
+    let outcomes: Vec<Assessment> = (0..VERIFY_STEPS)
+        .map(|_| s.frame(false, 0.0, false, 0.0, 0.5))
+        .collect();
+    assert_eq!(outcomes.last(), Some(&Assessment::GiveUp));
+    assert_eq!(
+        outcomes
+            .iter()
+            .filter(|a| **a == Assessment::GiveUp)
+            .count(),
+        1
+    );
+    let r = s.t.take_rejections();
+    assert!(r[0].reason.contains("not seen again"), "{}", r[0].reason);
+    assert!(s.t.take_rejections().is_empty());
+}
+
+#[test]
+fn an_approach_without_progress_gives_up_as_unreachable() {
+    let mut s = Script::new(Policy::Fbe);
+    let mut last = Assessment::Approach;
+    for _ in 0..=APPROACH_PATIENCE_STEPS + 1 {
+        last = s.frame(false, 0.0, false, 0.0, 4.0);
+    }
+    assert_eq!(last, Assessment::GiveUp);
+    assert_eq!(s.t.take_rejections()[0].cause, RejectionCause::Unreachable);
+}
+
+#[test]
+fn reperception_needs_distinct_views_and_the_threshold() {
+    // No scene context: each sighting adds 0.9 · (1/3) / (1/3 + 1/3) = 0.45.
+    let mut s = Script::new(Policy::Sgnav);
+    // Two sightings reach 0.9 ≥ 0.8, but from two views only: not believed, even up close.
+    assert!(matches!(
+        s.frame(true, 0.9, true, 0.0, 0.5),
+        Assessment::Verify { .. }
+    ));
+    assert!(s.t.take_reperceived());
+    assert!(matches!(
+        s.frame(true, 0.9, true, 0.25, 0.5),
+        Assessment::Verify { .. }
+    ));
+    let c = s.t.candidate_info([0.0, 0.0]).unwrap();
+    assert!((c.credibility - 0.9).abs() < 1e-5, "{}", c.credibility);
+    assert_eq!(c.observations, 2);
+    // A third sighting from the same place is not a new view.
+    assert!(matches!(
+        s.frame(true, 0.9, true, 0.25, 0.5),
+        Assessment::Verify { .. }
+    ));
+    // From a new place it is: believed.
+    assert!(matches!(
+        s.frame(true, 0.9, true, 0.5, 0.5),
+        Assessment::Stop { .. }
+    ));
+}
+
+#[test]
+fn reperception_misses_lower_credibility_and_n_max_rejects() {
+    let mut s = Script::new(Policy::Sgnav);
+    // Sighted at score 0.4 (weight 0.2) from new views, missed in between.
+    let mut last = Assessment::Approach;
+    for i in 0..10 {
+        last = s.frame(i % 2 == 0, 0.4, true, i as f32 * 0.25, 3.0);
+    }
+    assert_eq!(last, Assessment::GiveUp);
+    let r = s.t.take_rejections();
+    assert_eq!(r[0].cause, RejectionCause::Verification);
+    assert!(
+        r[0].reason.contains("after 10 observations"),
+        "{}",
+        r[0].reason
+    );
+}
+
+#[test]
+fn a_goal_seen_clearly_from_five_views_is_believed_whatever_the_context() {
+    // A context that rules the goal out: every subgraph puts it 30 m away.
+    let scores = vec![SubgraphScore {
+        center: "obj-9".into(),
+        center_label: "stove".into(),
+        center_xy_m: [2.5, 0.0],
+        distance_m: 30.0,
+        p_sub: 1.0 / 30.0,
+        reason: String::new(),
+        steps: Vec::new(),
+        nodes: Vec::new(),
+        edges: Vec::new(),
+        signature: 9,
+        provenance: crate::graph::Provenance::Rule,
+        settled: true,
+    }];
+    let mut t = GoalTracker::new(params(Policy::Sgnav), "bed".into());
+    let mut outcomes = Vec::new();
+    for step in 1..=5u64 {
+        let o = bed(1, Some(step), 0.85);
+        t.candidates = vec![o.clone()];
+        t.note_visibility(step, |_| true);
+        t.observe(step, pose(step as f32 * 0.25), &scores);
+        outcomes.push(t.assess(&o, 0.5, 0.85, step));
+    }
+    assert!(
+        outcomes[..4]
+            .iter()
+            .all(|a| matches!(a, Assessment::Verify { .. })),
+        "{outcomes:?}"
+    );
+    let c = t.candidate_info([0.0, 0.0]).unwrap();
+    assert!(
+        c.credibility < 0.8,
+        "context alone would not get there: {}",
+        c.credibility
+    );
+    assert!(
+        matches!(&outcomes[4], Assessment::Stop { reason } if reason.contains("clearly")),
+        "{outcomes:?}"
+    );
+}
+
+#[test]
+fn a_rejected_candidate_seen_clearly_again_is_reopened() {
+    let mut s = Script::new(Policy::SgnavNoRp);
+    s.frame(true, 0.9, true, 0.0, 3.0);
+    for _ in 0..STALE_MISSES {
+        s.frame(false, 0.0, true, 0.0, 3.0);
+    }
+    assert_eq!(s.t.take_rejections().len(), 1);
+    assert!(s.t.best([0.0, 0.0]).is_none());
+    // Two clear views, a miss (which resets), then three clear views: re-opened.
+    s.frame(true, 0.9, true, 0.25, 3.0);
+    s.frame(true, 0.9, true, 0.5, 3.0);
+    s.frame(false, 0.0, true, 0.5, 3.0);
+    for i in 0..REOPEN_VIEWS - 1 {
+        s.frame(true, 0.9, true, 1.0 + i as f32 * 0.25, 3.0);
+        assert!(s.t.best([0.0, 0.0]).is_none(), "not yet");
+    }
+    s.frame(true, 0.9, true, 2.0, 3.0);
+    assert!(s.t.best([0.0, 0.0]).is_some(), "re-opened");
+    assert!(matches!(
+        s.frame(true, 0.9, true, 2.25, 0.5),
+        Assessment::Stop { .. }
+    ));
+}
