@@ -8,6 +8,11 @@ if ! command -v cargo >/dev/null 2>&1; then
   exit 1
 fi
 
+# Formatting and lints first: they are the cheapest to fail (clippy with warnings denied,
+# the workspace's lint table in Cargo.toml included).
+cargo fmt --all --check
+cargo clippy --locked --workspace --all-targets -- -D warnings
+
 # Scenes for the simulator tests (the `procthor` wheel from PyPI).
 bash scripts/fetch_scenes.sh
 

@@ -27,7 +27,8 @@
 //!   row. The three share the rule so that they differ only in where they explore.
 //!
 //! All policies also reject a candidate whose approach makes no progress (cause
-//! `unreachable`) and, except `sgnav`, one not seen again within a few steps up close. A
+//! `unreachable`) and one not seen again within a few steps up close (6, or 12 for
+//! `sgnav`). A
 //! candidate rejected by verification is re-opened when [`REOPEN_VIEWS`] new clear views
 //! arrive with no miss between them; they become its evidence. Rejections are reported in
 //! the frame's decision with their cause.
@@ -40,8 +41,8 @@ use crate::graph::OnlineGraph;
 use crate::reasoning::sgnav::{SubgraphScore, context_support};
 use std::collections::{BTreeMap, BTreeSet};
 
-/// Steps spent at a candidate without a new sighting before it is rejected (not `sgnav`,
-/// whose N_max decides).
+/// Steps spent at a candidate without a new sighting before it is rejected (twice as many
+/// for `sgnav`).
 const VERIFY_STEPS: u32 = 6;
 /// Steps an approach may go without getting closer before the candidate is rejected.
 const APPROACH_PATIENCE_STEPS: u32 = 40;
@@ -405,6 +406,10 @@ impl GoalTracker {
         self.reperceived_this_frame |= sgnav && !believed;
         let stop_reason = self.stop_reason(obj, distance_m);
         let min_obs = self.p.goal_min_observations;
+        // Re-perception keeps looking longer (its evidence needs several views), but not
+        // forever: a candidate that stops showing up while the agent stands by it is given
+        // up whatever the policy.
+        let verify_steps = if sgnav { 2 * VERIFY_STEPS } else { VERIFY_STEPS };
         let State::Pursuing {
             approach,
             waited_close,
@@ -425,11 +430,11 @@ impl GoalTracker {
                 None => 0,
             };
             *waited_close = Some(waited);
-            if waited >= VERIFY_STEPS && !sgnav {
+            if waited >= verify_steps {
                 self.reject(
                     obj.id,
                     RejectionCause::Verification,
-                    format!("not seen again in {VERIFY_STEPS} steps at {distance_m:.2} m"),
+                    format!("not seen again in {verify_steps} steps at {distance_m:.2} m"),
                 );
                 return Assessment::GiveUp;
             }
