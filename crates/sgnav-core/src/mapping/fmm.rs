@@ -10,14 +10,28 @@
 //! direct view within a few cells of the source start from their exact distance. Together
 //! they keep the error within about 2 % beyond ten cells.
 //!
+//! Two marches solve the same discrete equations:
+//! - [`FmmWorkspace::compute_bucketed`] (the planner's default): cells are accepted from a ring of buckets of
+//!   width [`BUCKET_WIDTH_CELLS`] cells, first in first out within a bucket, instead of from a
+//!   heap (`bucketed.rs`). A cell accepted before a smaller neighbour of its own bucket is
+//!   re-solved when that neighbour is accepted and re-propagated if its value drops, so the
+//!   result matches the heap order's to float rounding (the tests check it on many grids).
+//! - [`FmmWorkspace::compute_exact`]: the reference, accepting cells in exact order from a
+//!   4-ary heap with decrease-key (`exact.rs`).
+//!
 //! Work is restricted to the mask's active region (for the occupancy grid, the explored bounding
 //! box): cells outside it are blocked anyway, and the region is usually a small part of the
 //! grid. Buffers live in [`FmmWorkspace`] so repeated planning does not reallocate.
 
 use super::MappingError;
+use super::bucket_queue::BucketQueue;
 use super::grid::{CellRect, GridGeometry, OccupancyGrid};
 use super::narrow_band::NarrowBand;
 use super::ray2d::walk_cells;
+
+mod bucketed;
+mod exact;
+mod stencil;
 
 /// What a planner needs to know about where the robot may go.
 pub trait TraversableMask {
@@ -119,15 +133,63 @@ impl TraversableMask for BoolMask<'_> {
                 .copied()
                 .unwrap_or(false)
     }
+
+    fn traversable_row(&self, iy: usize, x0: usize, x1: usize) -> impl Iterator<Item = bool> {
+        let w = self.geometry.width_cells;
+        let run = (iy < self.geometry.height_cells && x0 <= x1 && x1 <= w)
+            .then(|| iy * w + x0..iy * w + x1);
+        run.and_then(|r| self.data.get(r))
+            .unwrap_or(&[])
+            .iter()
+            .copied()
+    }
 }
 
 /// Radius of exact initialisation around the source.
 const SEED_RADIUS_CELLS: usize = 5;
 
-/// Traversable, not yet accepted (it may be in the narrow band).
-const FAR: u8 = 0;
-const KNOWN: u8 = 2;
-const BLOCKED: u8 = 3;
+/// Bucket width of [`FmmWorkspace::compute_bucketed`], in cells. Narrower buckets put fewer cells out
+/// of order (fewer re-solves) but cost more bucket switches; a quarter cell measured best.
+pub const BUCKET_WIDTH_CELLS: f32 = 0.25;
+
+/// Value of a blocked cell (and of the one-cell border around the region): the stencils read
+/// it as "no neighbour", and the diagonal stencil tests for it to stop leaks through corners.
+const BLOCKED_T: f32 = f32::INFINITY;
+/// Value of a traversable cell that is not accepted (yet): as unusable as [`BLOCKED_T`] in
+/// the stencils (any finite input beats it, and with one finite input the update is the
+/// one-sided one), but distinguishable from it.
+const UNSET_T: f32 = f32::MAX;
+
+/// Which march [`FmmWorkspace::compute`] runs. Both solve the same discrete equations; they
+/// differ in the order cells are accepted, and so in float rounding and in the rare cell whose
+/// value depends on that order (see the module documentation and `accuracy_tests.rs` for the
+/// bound the tests hold them to).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum FmmSolver {
+    /// Bucket queue with repairs ([`FmmWorkspace::compute_bucketed`]): the planner's default.
+    #[default]
+    Bucketed,
+    /// Binary-heap order ([`FmmWorkspace::compute_exact`]): the reference.
+    Exact,
+}
+
+impl FmmSolver {
+    /// Every solver, for configuration errors and benchmarks.
+    pub const ALL: [FmmSolver; 2] = [FmmSolver::Bucketed, FmmSolver::Exact];
+
+    /// The name configuration files use.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FmmSolver::Bucketed => "bucketed",
+            FmmSolver::Exact => "exact",
+        }
+    }
+
+    /// Inverse of [`FmmSolver::as_str`].
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.as_str() == name)
+    }
+}
 
 /// Arrival distances from one source cell over the active region of a mask.
 #[derive(Debug, Clone)]
@@ -135,13 +197,13 @@ pub struct DistanceField {
     geometry: GridGeometry,
     region: CellRect,
     source: (usize, usize),
-    /// Row length of the local buffers: the region plus a one-cell blocked border, which lets
+    /// Row length of the local buffer: the region plus a one-cell blocked border, which lets
     /// the solver visit neighbours without edge cases.
     stride: usize,
-    /// Accepted distances; infinity everywhere else, so the stencils read one array only
-    /// (trial values live in the narrow band).
+    /// Accepted distances; [`UNSET_T`] on traversable cells not accepted, [`BLOCKED_T`] on
+    /// blocked ones. One array for everything the stencils read (trial values live in the
+    /// queue's buffers).
     t_m: Vec<f32>,
-    state: Vec<u8>,
 }
 
 impl DistanceField {
@@ -162,19 +224,38 @@ impl DistanceField {
             source: (0, 0),
             stride: 0,
             t_m: Vec::new(),
-            state: Vec::new(),
         }
     }
 
-    /// One-shot solve. The source is always seeded, even if the mask blocks it: the robot is
-    /// standing there, and an inflated mask often covers its own cell next to a wall. Cells
-    /// beyond `max_distance_m` are left unreached, which bounds the work.
+    /// One-shot solve with the default solver ([`FmmSolver::Bucketed`]). The source is always
+    /// seeded, even if the mask blocks it: the robot is standing there, and an inflated mask
+    /// often covers its own cell next to a wall. Cells beyond `max_distance_m` are left
+    /// unreached, which bounds the work.
     pub fn compute<M: TraversableMask>(
         mask: &M,
         source_cell: (usize, usize),
         max_distance_m: Option<f32>,
     ) -> Result<Self, MappingError> {
-        let mut ws = FmmWorkspace::new();
+        Self::compute_with(FmmSolver::default(), mask, source_cell, max_distance_m)
+    }
+
+    /// One-shot solve with the reference [`FmmWorkspace::compute_exact`].
+    pub fn compute_exact<M: TraversableMask>(
+        mask: &M,
+        source_cell: (usize, usize),
+        max_distance_m: Option<f32>,
+    ) -> Result<Self, MappingError> {
+        Self::compute_with(FmmSolver::Exact, mask, source_cell, max_distance_m)
+    }
+
+    /// One-shot solve with the given solver.
+    pub fn compute_with<M: TraversableMask>(
+        solver: FmmSolver,
+        mask: &M,
+        source_cell: (usize, usize),
+        max_distance_m: Option<f32>,
+    ) -> Result<Self, MappingError> {
+        let mut ws = FmmWorkspace::with_solver(solver);
         ws.compute(mask, source_cell, max_distance_m)?;
         Ok(ws.field)
     }
@@ -184,10 +265,7 @@ impl DistanceField {
     #[inline]
     pub fn distance_m(&self, ix: usize, iy: usize) -> Option<f32> {
         let i = self.local_index(ix, iy)?;
-        match (self.state.get(i), self.t_m.get(i)) {
-            (Some(&KNOWN), Some(&t)) => Some(t),
-            _ => None,
-        }
+        self.t_m.get(i).copied().filter(|&t| t < UNSET_T)
     }
 
     pub fn source_cell(&self) -> (usize, usize) {
@@ -215,62 +293,35 @@ impl DistanceField {
     }
 
     #[inline]
-    fn known_t(&self, i: usize) -> f32 {
-        self.t_m.get(i).copied().unwrap_or(f32::INFINITY)
-    }
-
-    #[inline]
     fn is_blocked(&self, i: usize) -> bool {
-        self.state.get(i).is_none_or(|&s| s == BLOCKED)
-    }
-
-    /// Known value of diagonal neighbour `d` of a cell, unless the two cells between them
-    /// (`o1`, `o2`) are both blocked: the front must not leak through a diagonal wall.
-    #[inline]
-    fn diagonal_t(&self, d: usize, o1: usize, o2: usize) -> f32 {
-        let t = self.known_t(d);
-        // The blocked test is only worth its two loads when the neighbour is known.
-        if t.is_finite() && self.is_blocked(o1) && self.is_blocked(o2) {
-            f32::INFINITY
-        } else {
-            t
-        }
-    }
-
-    /// Arrival time at local cell `j` from its known neighbours: the better of the axis-aligned
-    /// stencil and the 45-degree-rotated one. The rotated stencil makes diagonal directions as
-    /// exact as axis-aligned ones, which first-order FMM alone gets up to 20 % wrong.
-    /// Returns infinity without solving when no stencil can beat `current` (the cell's value
-    /// in the band): each stencil's result is at least its smaller input plus
-    /// spacing / sqrt 2, and the square roots are the solver's most expensive part.
-    #[inline]
-    fn solve_at(&self, j: usize, h: f32, current: f32) -> f32 {
-        let s = self.stride;
-        let (w, e, n, so) = (j.wrapping_sub(1), j + 1, j + s, j.wrapping_sub(s));
-        let (ne, sw) = (j + s + 1, j.wrapping_sub(s + 1));
-        let (se, nw) = (j.wrapping_sub(s).wrapping_add(1), (j + s).wrapping_sub(1));
-        let a = min_f32(self.known_t(w), self.known_t(e));
-        let b = min_f32(self.known_t(n), self.known_t(so));
-        let d1 = min_f32(self.diagonal_t(ne, e, n), self.diagonal_t(sw, w, so));
-        let d2 = min_f32(self.diagonal_t(se, e, so), self.diagonal_t(nw, w, n));
-        let bound = min_f32(
-            min_f32(a, b) + h * std::f32::consts::FRAC_1_SQRT_2,
-            min_f32(d1, d2) + h,
-        );
-        if bound >= current {
-            return f32::INFINITY;
-        }
-        let axis = upwind(a, b, h);
-        let diag = upwind(d1, d2, h * std::f32::consts::SQRT_2);
-        min_f32(axis, diag)
+        self.t_m.get(i).is_none_or(|&t| t == BLOCKED_T)
     }
 }
 
 /// Reusable FMM buffers; hold one per planner and call [`FmmWorkspace::compute`] every step.
 #[derive(Debug, Clone)]
 pub struct FmmWorkspace {
+    /// What [`FmmWorkspace::compute`] runs.
+    solver: FmmSolver,
     field: DistanceField,
+    /// Trial values of the bucketed march, indexed like the field; infinity when a cell has
+    /// no pending entry.
+    trial_m: Vec<f32>,
+    queue: BucketQueue,
+    /// The reference march's heap.
     band: NarrowBand,
+    /// Entries the bucketed march skipped or re-solved, for tests and profiling.
+    stats: MarchStats,
+}
+
+/// Counters of the last bucketed march.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MarchStats {
+    /// Cells accepted (each once).
+    pub accepted: usize,
+    /// Accepted cells whose value later dropped because a smaller neighbour of the same
+    /// bucket was accepted after them, and which were propagated again.
+    pub reopened: usize,
 }
 
 impl Default for FmmWorkspace {
@@ -279,26 +330,106 @@ impl Default for FmmWorkspace {
     }
 }
 
+/// Where a solve starts, after the checks common to both marches.
+struct Start {
+    src: usize,
+    max_m: f32,
+}
+
 impl FmmWorkspace {
+    /// A workspace for the default solver ([`FmmSolver::Bucketed`]).
     pub fn new() -> Self {
+        Self::with_solver(FmmSolver::default())
+    }
+
+    /// A workspace whose [`FmmWorkspace::compute`] runs `solver`.
+    pub fn with_solver(solver: FmmSolver) -> Self {
         Self {
+            solver,
             field: DistanceField::empty(),
+            trial_m: Vec::new(),
+            queue: BucketQueue::default(),
             band: NarrowBand::default(),
+            stats: MarchStats::default(),
         }
     }
 
-    /// The result of the last [`FmmWorkspace::compute`].
+    /// The result of the last solve.
     pub fn field(&self) -> &DistanceField {
         &self.field
     }
 
-    /// See [`DistanceField::compute`]; reuses this workspace's buffers.
+    /// What [`FmmWorkspace::compute`] runs.
+    pub fn solver(&self) -> FmmSolver {
+        self.solver
+    }
+
+    /// Counters of the last [`FmmWorkspace::compute_bucketed`].
+    pub fn stats(&self) -> MarchStats {
+        self.stats
+    }
+
+    /// See [`DistanceField::compute`]; runs this workspace's solver and reuses its buffers.
     pub fn compute<M: TraversableMask>(
         &mut self,
         mask: &M,
         source_cell: (usize, usize),
         max_distance_m: Option<f32>,
     ) -> Result<&DistanceField, MappingError> {
+        match self.solver {
+            FmmSolver::Bucketed => self.compute_bucketed(mask, source_cell, max_distance_m),
+            FmmSolver::Exact => self.compute_exact(mask, source_cell, max_distance_m),
+        }
+    }
+
+    /// Accepts cells from a bucket queue (see the module documentation); the planner's
+    /// solver.
+    pub fn compute_bucketed<M: TraversableMask>(
+        &mut self,
+        mask: &M,
+        source_cell: (usize, usize),
+        max_distance_m: Option<f32>,
+    ) -> Result<&DistanceField, MappingError> {
+        let start = self.prepare(mask, source_cell, max_distance_m)?;
+        let n = self.field.t_m.len();
+        self.trial_m.clear();
+        self.trial_m.resize(n, f32::INFINITY);
+        let h = self.field.geometry.cell_m;
+        // The largest value ever queued ahead of the current bucket: a seed at the seed
+        // radius, or one diagonal step (the largest single update) past an accepted cell.
+        let span_m = h * (SEED_RADIUS_CELLS as f32 + std::f32::consts::SQRT_2);
+        self.queue.reset(h * BUCKET_WIDTH_CELLS, span_m);
+        self.seed_bucketed(start.src, source_cell);
+        self.stats = self.march_bucketed(start.max_m);
+        Ok(&self.field)
+    }
+
+    /// The reference solver: like [`FmmWorkspace::compute_bucketed`], but cells are accepted
+    /// in exact order of distance from a heap.
+    pub fn compute_exact<M: TraversableMask>(
+        &mut self,
+        mask: &M,
+        source_cell: (usize, usize),
+        max_distance_m: Option<f32>,
+    ) -> Result<&DistanceField, MappingError> {
+        let start = self.prepare(mask, source_cell, max_distance_m)?;
+        self.band.reset(self.field.t_m.len());
+        self.band.push_or_decrease(start.src, 0.0);
+        for (j, t) in self.field.near_source_seeds(source_cell) {
+            self.band.push_or_decrease(j, t);
+        }
+        self.march_exact(start.max_m);
+        Ok(&self.field)
+    }
+
+    /// Validates the request, sizes the field for the solve region and copies traversability
+    /// in, so the marches never call back into the mask.
+    fn prepare<M: TraversableMask>(
+        &mut self,
+        mask: &M,
+        source_cell: (usize, usize),
+        max_distance_m: Option<f32>,
+    ) -> Result<Start, MappingError> {
         let geometry = mask.geometry();
         let (sx, sy) = source_cell;
         if !geometry.contains(sx, sy) {
@@ -314,127 +445,70 @@ impl FmmWorkspace {
         if (region.width() + 2).saturating_mul(region.height() + 2) > u32::MAX as usize {
             return Err(MappingError::InvalidParam("region too large"));
         }
-        self.prepare(mask, geometry, region, source_cell);
-        let Some(src) = self.field.local_index(sx, sy) else {
-            return Err(MappingError::CellOutOfRange { ix: sx, iy: sy });
-        };
-        self.band.push_or_decrease(src, 0.0);
-        self.seed_near_source(source_cell);
-        self.march(max_m);
-        Ok(&self.field)
-    }
-
-    /// Sizes the buffers for `region` and copies traversability in, so the march itself never
-    /// calls back into the mask.
-    fn prepare<M: TraversableMask>(
-        &mut self,
-        mask: &M,
-        geometry: GridGeometry,
-        region: CellRect,
-        source: (usize, usize),
-    ) {
         let f = &mut self.field;
         f.geometry = geometry;
         f.region = region;
-        f.source = source;
+        f.source = source_cell;
         let w = region.width();
         f.stride = w + 2;
         let n = f.stride * (region.height() + 2);
         f.t_m.clear();
-        f.t_m.resize(n, f32::INFINITY);
-        f.state.clear();
-        f.state.resize(n, BLOCKED);
+        f.t_m.resize(n, BLOCKED_T);
         for (y, iy) in (region.y0..region.y1).enumerate() {
             let start = (y + 1) * f.stride + 1;
-            let Some(row) = f.state.get_mut(start..start + w) else {
+            let Some(row) = f.t_m.get_mut(start..start + w) else {
                 continue;
             };
-            for (s, open) in row
+            for (t, open) in row
                 .iter_mut()
                 .zip(mask.traversable_row(iy, region.x0, region.x1))
             {
                 if open {
-                    *s = FAR;
+                    *t = UNSET_T;
                 }
             }
         }
-        self.band.reset(n);
+        let Some(src) = f.local_index(sx, sy) else {
+            return Err(MappingError::CellOutOfRange { ix: sx, iy: sy });
+        };
+        Ok(Start { src, max_m })
     }
+}
 
-    /// Seeds cells in direct view of the source, within a few cells, with their exact
-    /// distance. The point source is where first-order marching makes most of its error (the
-    /// front is most curved there), and everything downstream inherits it.
-    fn seed_near_source(&mut self, (sx, sy): (usize, usize)) {
-        let f = &mut self.field;
-        let h = f.geometry.cell_m;
+impl DistanceField {
+    /// Cells in direct view of the source, within a few cells, with their exact distance. The
+    /// point source is where first-order marching makes most of its error (the front is most
+    /// curved there), and everything downstream inherits it. Both marches queue these before
+    /// marching.
+    fn near_source_seeds(
+        &self,
+        (sx, sy): (usize, usize),
+    ) -> impl Iterator<Item = (usize, f32)> + '_ {
+        let h = self.geometry.cell_m;
         let r = SEED_RADIUS_CELLS as i64;
-        for dy in -r..=r {
-            for dx in -r..=r {
+        (-r..=r)
+            .flat_map(move |dy| (-r..=r).map(move |dx| (dx, dy)))
+            .filter_map(move |(dx, dy)| {
                 let d2 = dx * dx + dy * dy;
                 if d2 == 0 || d2 > r * r {
-                    continue;
+                    return None;
                 }
-                let (Some(ix), Some(iy)) = (
-                    sx.checked_add_signed(dx as isize),
-                    sy.checked_add_signed(dy as isize),
-                ) else {
-                    continue;
-                };
-                let Some(j) = f.local_index(ix, iy) else {
-                    continue;
-                };
+                let ix = sx.checked_add_signed(dx as isize)?;
+                let iy = sy.checked_add_signed(dy as isize)?;
+                let j = self.local_index(ix, iy)?;
                 let start = [sx as f32 + 0.5, sy as f32 + 0.5];
                 let end = [ix as f32 + 0.5, iy as f32 + 0.5];
-                let field: &DistanceField = f;
                 let visible = walk_cells(start, end, |x, y| {
                     (x, y) == (sx as i64, sy as i64)
                         || match (usize::try_from(x), usize::try_from(y)) {
-                            (Ok(cx), Ok(cy)) => field
+                            (Ok(cx), Ok(cy)) => self
                                 .local_index(cx, cy)
-                                .is_some_and(|k| !field.is_blocked(k)),
+                                .is_some_and(|k| !self.is_blocked(k)),
                             _ => false,
                         }
                 });
-                if !visible {
-                    continue;
-                }
-                self.band.push_or_decrease(j, (d2 as f32).sqrt() * h);
-            }
-        }
-    }
-
-    /// Accepts cells in order of distance. An accepted cell re-solves only its four
-    /// orthogonal neighbours, although the solve reads all eight: a diagonal neighbour is
-    /// re-solved anyway when either orthogonal cell between them is accepted later, and when
-    /// both were accepted earlier their axis stencil already gives it at most the later cell's
-    /// value plus one cell, which the diagonal stencil through that cell can rarely beat. This
-    /// halves the solves; the accuracy tests below are unchanged by it.
-    fn march(&mut self, max_m: f32) {
-        let f = &mut self.field;
-        let h = f.geometry.cell_m;
-        let s = f.stride as isize;
-        let offsets = [-1, 1, -s, s];
-        while let Some((i, t_i)) = self.band.pop() {
-            if t_i > max_m {
-                break;
-            }
-            if let (Some(st), Some(t)) = (f.state.get_mut(i), f.t_m.get_mut(i)) {
-                *st = KNOWN;
-                *t = t_i;
-            }
-            for off in offsets {
-                // Popped cells are interior, so neighbours stay inside the padded buffer.
-                let j = i.wrapping_add_signed(off);
-                if f.state.get(j) != Some(&FAR) {
-                    continue;
-                }
-                let current = self.band.value(j).unwrap_or(f32::INFINITY);
-                let t_new = f.solve_at(j, h, current);
-                if t_new.is_finite() {
-                    self.band.push_or_decrease(j, t_new);
-                }
-            }
-        }
+                visible.then(|| (j, (d2 as f32).sqrt() * h))
+            })
     }
 }
 
@@ -459,26 +533,8 @@ fn solve_region(active: CellRect, geometry: GridGeometry, (sx, sy): (usize, usiz
     }
 }
 
-/// First-order upwind solution of `|grad T| = 1` from the best known neighbour per axis,
-/// `h` being the neighbour spacing. Written without branches: whether the two-sided update
-/// applies is data-dependent and mispredicted often enough to dominate the solver.
-#[inline]
-fn upwind(a: f32, b: f32, h: f32) -> f32 {
-    let lo = min_f32(a, b);
-    let hi = if a < b { b } else { a };
-    let d = hi - lo;
-    // With hi infinite, d is infinite (or NaN when both are), the comparison below fails and
-    // the one-sided value is chosen; the clamp only keeps the unused branch finite.
-    let two_sided = 0.5 * (lo + hi + (2.0 * h * h - d * d).max(0.0).sqrt());
-    let one_sided = lo + h;
-    if d < h { two_sided } else { one_sided }
-}
-
-/// `f32::min` without its NaN handling: distances here are never NaN.
-#[inline]
-fn min_f32(a: f32, b: f32) -> f32 {
-    if a < b { a } else { b }
-}
-
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod accuracy_tests;

@@ -5,6 +5,7 @@
 //! caller never has to know the grid's origin.
 
 pub mod bench_support;
+mod bucket_queue;
 pub mod fmm;
 pub mod frontier;
 pub mod grid;
@@ -13,7 +14,7 @@ mod narrow_band;
 pub mod path;
 mod ray2d;
 
-pub use fmm::{BoolMask, DistanceField, FmmWorkspace, TraversableMask};
+pub use fmm::{BoolMask, DistanceField, FmmSolver, FmmWorkspace, MarchStats, TraversableMask};
 pub use frontier::{Frontier, find_frontiers};
 pub use grid::{Cell, CellRect, DEFAULT_INFLATION_RADIUS_M, GridGeometry, GridSpec, OccupancyGrid};
 pub use integrate::{

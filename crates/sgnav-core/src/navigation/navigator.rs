@@ -17,7 +17,7 @@ use super::policy::Policy;
 use super::stuck::look_around_actions;
 use crate::geom::{Intrinsics, PlanarPose, wrap_angle_rad};
 use crate::graph::{GraphConfig, OnlineGraph, RelationBatch, RoomQuestion, SceneGraph};
-use crate::mapping::{self, FmmWorkspace, GridSpec, IntegrateParams};
+use crate::mapping::{self, FmmSolver, FmmWorkspace, GridSpec, IntegrateParams};
 use crate::perception::{Frame, LiftParams};
 use crate::reasoning::Reasoner;
 use crate::reasoning::sgnav::{CotCache, SubgraphScore};
@@ -52,6 +52,8 @@ pub struct NavParams {
     pub credibility_threshold: f32,
     pub max_verify_observations: u32,
     pub graph: GraphConfig,
+    /// Fast-marching solver of the planner (configuration `map.planner`).
+    pub fmm_solver: FmmSolver,
 }
 
 /// A rendered top-down map.
@@ -141,10 +143,11 @@ impl Navigator {
             goal_canonical.clone(),
         );
         let frontiers = FrontierSelector::new(p.policy, p.seed, p.min_frontier_distance_m);
+        let fmm = FmmWorkspace::with_solver(p.fmm_solver);
         Ok(Self {
             p,
             mapper,
-            fmm: FmmWorkspace::new(),
+            fmm,
             step: 0,
             look_around_left,
             graph,
