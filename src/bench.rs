@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::session::spec::{CameraRequest, CreateSessionRequest, OptionsRequest, SessionSpec};
 use base64::Engine;
 use sgnav_core::geom::{Intrinsics, Pose};
-use sgnav_core::mapping::{self, FmmWorkspace, bench_support};
+use sgnav_core::mapping::bench_support;
 use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{
     self, ImageData, Limits, RawDetection, RawFrame, RawImage, encode_rle,
@@ -246,40 +246,7 @@ fn stage_bench(args: &BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()> 
         summarize(plan_ms),
     );
 
-    let grid = bench_support::explored_grid(args.explored_side_m, 7)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut ws = FmmWorkspace::new();
-    let source = grid
-        .world_to_cell([0.0, 0.0])
-        .ok_or_else(|| anyhow::anyhow!("origin outside the grid"))?;
-    let mut big_ms = Vec::new();
-    for _ in 0..args.frames.min(100) {
-        let t = Instant::now();
-        let frontiers = mapping::find_frontiers(&grid, 8);
-        let field = ws
-            .compute(&grid, source, None)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let nearest = frontiers
-            .iter()
-            .filter_map(|f| {
-                f.cells
-                    .iter()
-                    .filter_map(|&(x, y)| field.distance_m(x, y).map(|d| (d, (x, y))))
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some((_, cell)) = nearest {
-            let _ = mapping::plan_path(field, cell, mapping::DEFAULT_WAYPOINT_SPACING_M);
-        }
-        big_ms.push(t.elapsed().as_secs_f64() * 1e3);
-    }
-    row(
-        &format!(
-            "plan on 800x800, {:.0}x{:.0} m explored",
-            args.explored_side_m, args.explored_side_m
-        ),
-        summarize(big_ms),
-    );
+    crate::bench_plan::run(args.frames.min(100), args.explored_side_m)?;
     graph_bench(args)?;
     crate::bench_geometry::run(args.frames)?;
     if heap.is_none() {

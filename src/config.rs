@@ -64,6 +64,10 @@ pub struct MapConfig {
     pub obstacle_min_height_m: f64,
     pub floor_tolerance_m: f64,
     pub pixel_stride: usize,
+    /// Fast-marching solver of the planner: `bucketed` (bucket queue, the default) or
+    /// `exact` (binary heap, the reference it is tested against; slower, same paths within
+    /// the bound its tests state).
+    pub planner: String,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -153,6 +157,9 @@ impl Default for MapConfig {
             obstacle_min_height_m: 0.1,
             floor_tolerance_m: 0.05,
             pixel_stride: 2,
+            planner: sgnav_core::mapping::FmmSolver::default()
+                .as_str()
+                .to_string(),
         }
     }
 }
@@ -296,6 +303,17 @@ impl Config {
         if self.map.pixel_stride == 0 || self.map.pixel_stride > 16 {
             bad.push("map.pixel_stride must be within 1..=16".to_string());
         }
+        if sgnav_core::mapping::FmmSolver::parse(&self.map.planner).is_none() {
+            let names: Vec<&str> = sgnav_core::mapping::FmmSolver::ALL
+                .iter()
+                .map(|s| s.as_str())
+                .collect();
+            bad.push(format!(
+                "map.planner must be one of {}, got {:?}",
+                names.join(", "),
+                self.map.planner
+            ));
+        }
         if self.agent.height_m <= self.map.obstacle_min_height_m {
             bad.push("agent.height_m must be above map.obstacle_min_height_m".to_string());
         }
@@ -396,6 +414,23 @@ mod tests {
             let err = Config::load(None).err().ok_or("should fail")?.to_string();
             assert!(err.contains("map.cell_m"), "{err}");
             assert!(err.contains("navigation.policy"), "{err}");
+            Ok(())
+        });
+    }
+
+    #[test]
+    fn planner_solver_is_chosen_by_name() {
+        figment::Jail::expect_with(|jail| {
+            assert_eq!(Config::default().map.planner, "bucketed");
+            jail.set_env("SGNAV__MAP__PLANNER", "exact");
+            let c = Config::load(None).map_err(|e| e.to_string())?;
+            assert_eq!(c.map.planner, "exact");
+            jail.set_env("SGNAV__MAP__PLANNER", "heap");
+            let err = Config::load(None).err().ok_or("should fail")?.to_string();
+            assert!(
+                err.contains("map.planner must be one of bucketed, exact"),
+                "{err}"
+            );
             Ok(())
         });
     }

@@ -9,6 +9,7 @@ pub mod api;
 pub mod bench;
 pub mod bench_geometry;
 pub mod bench_llm;
+pub mod bench_plan;
 pub mod config;
 pub mod contract;
 pub mod llm;

@@ -7,7 +7,7 @@ pub use sgnav_client::wire::{
     AgentRequest, AgentSpec, CameraRequest, CameraSpec, CreateSessionRequest, OptionsRequest,
 };
 use sgnav_core::geom::Intrinsics;
-use sgnav_core::mapping::{GridSpec, IntegrateParams};
+use sgnav_core::mapping::{FmmSolver, GridSpec, IntegrateParams};
 use sgnav_core::navigation::{NavParams, OptionError, Policy, Reasoner};
 use sgnav_core::perception::LiftParams;
 
@@ -140,6 +140,8 @@ impl SessionSpec {
             credibility_threshold: n.credibility_threshold as f32,
             max_verify_observations: n.max_verify_observations,
             graph: cfg.graph.clone(),
+            // Validated at start-up; the default is the planner's solver anyway.
+            fmm_solver: FmmSolver::parse(&m.planner).unwrap_or_default(),
         }
     }
 
@@ -349,6 +351,15 @@ mod tests {
         assert_eq!(s.options.policy, Policy::Fbe);
         assert!((s.camera.cx - 319.5).abs() < 1e-9);
         assert_eq!(s.agent.radius_m, 0.18);
+    }
+
+    #[test]
+    fn planner_solver_reaches_the_navigator() {
+        let mut cfg = Config::default();
+        let s = SessionSpec::resolve(&req(), &cfg).unwrap();
+        assert_eq!(s.nav_params(&cfg).fmm_solver, FmmSolver::Bucketed);
+        cfg.map.planner = "exact".into();
+        assert_eq!(s.nav_params(&cfg).fmm_solver, FmmSolver::Exact);
     }
 
     #[test]

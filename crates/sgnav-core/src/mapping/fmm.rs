@@ -13,11 +13,15 @@
 //! Two marches solve the same discrete equations:
 //! - [`FmmWorkspace::compute_bucketed`] (the planner's default): cells are accepted from a ring of buckets of
 //!   width [`BUCKET_WIDTH_CELLS`] cells, first in first out within a bucket, instead of from a
-//!   heap (`bucketed.rs`). A cell accepted before a smaller neighbour of its own bucket is
-//!   re-solved when that neighbour is accepted and re-propagated if its value drops, so the
-//!   result matches the heap order's to float rounding (the tests check it on many grids).
+//!   heap (`bucketed.rs`). A cell accepted before a smaller orthogonal neighbour of its own
+//!   bucket is re-solved when that neighbour is accepted and re-propagated if its value drops.
 //! - [`FmmWorkspace::compute_exact`]: the reference, accepting cells in exact order from a
 //!   4-ary heap with decrease-key (`exact.rs`).
+//!
+//! They reach the same cells, and their arrival times differ by at most 0.2 % on grids of box
+//! obstacles and walls (1 % on single-cell noise), half a cell anywhere: a cell's last solve
+//! sees whichever diagonal neighbours were accepted by then, which depends on the order
+//! (`accuracy_tests.rs` states and checks the bounds). [`FmmSolver`] picks one.
 //!
 //! Work is restricted to the mask's active region (for the occupancy grid, the explored bounding
 //! box): cells outside it are blocked anyway, and the region is usually a small part of the

@@ -1,13 +1,16 @@
-//! The planner's march ([`FmmWorkspace::compute_bucketed`]): cells accepted from a bucket queue, with
-//! out-of-order acceptances inside a bucket repaired.
+//! The planner's march ([`FmmWorkspace::compute_bucketed`]): cells accepted from a bucket
+//! queue, with out-of-order acceptances inside a bucket repaired. It exists because the heap
+//! of the reference march is most of that march's time on the full grid.
 //!
-//! Within a bucket cells pop first in first out, so a cell can be accepted before a
-//! neighbour of the same bucket with a smaller value; heap order would have used that
-//! neighbour in its solve. When the neighbour is accepted, it re-solves the cell, and if the
-//! value drops (by more than [`REOPEN_TOLERANCE_CELLS`]) the cell takes the new value and is
-//! queued again to propagate it. Values only decrease and every re-solve reads cells of the
-//! same bucket, so the repairs stay local and end; the result matches the heap order's to
-//! float rounding.
+//! Within a bucket cells pop first in first out, so a cell can be accepted before an
+//! orthogonal neighbour of the same bucket with a smaller value; heap order would have used
+//! that neighbour in its solve. When the neighbour is accepted, it re-solves the cell, and if
+//! the value drops (by more than [`REOPEN_TOLERANCE_CELLS`]) the cell takes the new value and
+//! is queued again to propagate it. Values only decrease, so the repairs end, and they stay
+//! local (a few dozen on the bench grid's 135k cells). Diagonal neighbours are not repaired,
+//! as the reference does not re-solve them either: repairing them measured no closer to the
+//! reference and cost 70 times the repairs. What remains is the order dependence the module
+//! documentation bounds.
 
 use super::{FmmWorkspace, MarchStats, UNSET_T};
 use crate::mapping::bucket_queue::BucketQueue;

@@ -23,7 +23,7 @@ impl DistanceField {
     /// Returns infinity without solving when no stencil can beat `current` (the cell's
     /// pending value): each stencil's result is at least its smaller input plus
     /// spacing / sqrt 2, and the square roots are the solver's most expensive part.
-    #[inline]
+    #[inline(always)]
     pub(super) fn solve_at(&self, j: usize, h: f32, current: f32) -> f32 {
         let s = self.stride;
         let [sw, so, se] = self.row3(j.wrapping_sub(s));
