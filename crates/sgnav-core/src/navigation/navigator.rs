@@ -18,7 +18,7 @@ use super::stuck::look_around_actions;
 use super::visibility;
 use crate::geom::{Intrinsics, PlanarPose, wrap_angle_rad};
 use crate::graph::{GraphConfig, OnlineGraph, RelationBatch, RoomQuestion, SceneGraph};
-use crate::mapping::{self, FmmWorkspace, GridSpec, IntegrateParams};
+use crate::mapping::{self, FmmSolver, FmmWorkspace, GridSpec, IntegrateParams};
 use crate::perception::{Frame, LiftParams};
 use crate::reasoning::Reasoner;
 use crate::reasoning::sgnav::{CotCache, SubgraphScore};
@@ -58,6 +58,8 @@ pub struct NavParams {
     /// paper's P_fro alone).
     pub frontier_travel_weight: f32,
     pub graph: GraphConfig,
+    /// Fast-marching solver of the planner (configuration `map.planner`).
+    pub fmm_solver: FmmSolver,
 }
 
 /// A rendered top-down map.
@@ -153,10 +155,11 @@ impl Navigator {
             p.min_frontier_distance_m,
             p.frontier_travel_weight,
         );
+        let fmm = FmmWorkspace::with_solver(p.fmm_solver);
         Ok(Self {
             p,
             mapper,
-            fmm: FmmWorkspace::new(),
+            fmm,
             step: 0,
             look_around_left,
             graph,
