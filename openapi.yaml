@@ -14,7 +14,7 @@ info:
 
     Errors are `application/problem+json` (RFC 9457) with a stable `type`
     `urn:sgnav:problem:<slug>`: malformed-request (400), session-not-found (404),
-    route-not-found (404), method-not-allowed (405), stale-sequence (409),
+    route-not-found (404), snapshot-gone (404), method-not-allowed (405), stale-sequence (409),
     payload-too-large (413), invalid-input (422), unsupported-option (422),
     session-busy (429, Retry-After), too-many-sessions (429, Retry-After),
     session-failed (500), internal (500), draining (503).
@@ -46,19 +46,22 @@ paths:
         '503': { $ref: '#/components/responses/Problem' }
     get:
       operationId: listSessions
-      summary: All live sessions, oldest first
+      summary: All live sessions, oldest first; optionally the recently closed ones too
+      parameters:
+        - name: include_recent
+          in: query
+          required: false
+          description: |
+            Also list the closed and failed sessions the service still keeps (their final
+            state, outcome and close reason), newest first after the live ones. How many and
+            for how long is bounded by `history.recent_sessions` and `history.recent_ttl_s`.
+          schema: { type: boolean, default: false }
       responses:
         '200':
           description: Sessions
           content:
             application/json:
-              schema:
-                type: object
-                required: [sessions]
-                properties:
-                  sessions:
-                    type: array
-                    items: { $ref: '#/components/schemas/Session' }
+              schema: { $ref: '#/components/schemas/SessionList' }
   /v1/sessions/{id}:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -112,13 +115,56 @@ paths:
       - $ref: '#/components/parameters/SessionId'
     get:
       operationId: getGraph
-      summary: The session's scene graph, versioned
+      summary: The session's scene graph, versioned; or the graph as it was at a version
+      description: |
+        Without `version`: the live graph (or, for a recently closed session, its last kept
+        snapshot). With `version`: the newest kept snapshot whose version is at or before
+        it, so `version` may come back smaller than asked. Snapshots are kept per graph
+        version in a bounded ring (`history.graph_snapshots`); when it is full every other
+        older snapshot is dropped, so the kept ones span the whole session ever more coarsely.
+        404 (`snapshot-gone`) when no snapshot that old is kept.
+      parameters:
+        - name: version
+          in: query
+          required: false
+          schema: { type: integer, minimum: 0 }
       responses:
         '200':
           description: Scene graph
           content:
             application/json:
               schema: { $ref: '#/components/schemas/SceneGraph' }
+        '400': { $ref: '#/components/responses/Problem' }
+        '404': { $ref: '#/components/responses/Problem' }
+  /v1/sessions/{id}/decisions:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      operationId: listDecisions
+      summary: The session's decisions in seq order, paged; live and recently closed sessions
+      description: |
+        Decisions are kept in memory in a bounded ring per session (`history.decisions`,
+        `dropped` counts the oldest ones gone). A session that closed or failed stays
+        readable here (and in `GET /v1/sessions?include_recent=true`, `/graph` and
+        `/map.png`) for `history.recent_ttl_s` seconds, at most `history.recent_sessions`
+        of them. Page with `after_seq` = the previous page's `next_after_seq`.
+      parameters:
+        - name: after_seq
+          in: query
+          required: false
+          description: Only decisions with a larger seq; from the oldest kept when absent
+          schema: { type: integer, minimum: 0 }
+        - name: limit
+          in: query
+          required: false
+          schema: { type: integer, minimum: 1, maximum: 1000, default: 200 }
+      responses:
+        '200':
+          description: One page of decisions
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/DecisionPage' }
+        '400': { $ref: '#/components/responses/Problem' }
         '404': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/map.png:
     parameters:
@@ -127,9 +173,20 @@ paths:
       operationId: getMap
       summary: Top-down occupancy map as a PNG
       description: |
+        For a recently closed session, the map as it was when the session ended. With
+        `step`, the map as it was after an earlier decision: the newest snapshot kept at or
+        before that step (the history keeps at most `history.map_snapshots` per session,
+        spread over the whole run; `x-sgnav-map-step` says which step it is), or 404
+        (`snapshot-gone`) when none that old is kept.
         One pixel per map cell, north (+y) up. Grey unknown, white free, black obstacle,
         green frontier, blue trajectory, red agent, orange goal candidates. The headers give
         the world position of the image's lower-left corner and the cell size.
+      parameters:
+        - name: step
+          in: query
+          required: false
+          description: The map as it was after the decision at this step
+          schema: { type: integer, minimum: 0 }
       responses:
         '200':
           description: PNG image
@@ -137,9 +194,11 @@ paths:
             x-sgnav-origin-x-m: { schema: { type: number } }
             x-sgnav-origin-y-m: { schema: { type: number } }
             x-sgnav-cell-m: { schema: { type: number } }
+            x-sgnav-map-step: { description: "With `step`: the step of the snapshot returned", schema: { type: integer } }
           content:
             image/png:
               schema: { type: string, contentMediaType: image/png }
+        '400': { $ref: '#/components/responses/Problem' }
         '404': { $ref: '#/components/responses/Problem' }
         '500': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/events:
@@ -206,9 +265,10 @@ paths:
       operationId: dashboard
       summary: Live web dashboard (HTML page)
       description: |
-        A page that reads only this public API: live sessions, and per session the
-        occupancy map with the trajectory and targets, the scene graph, the latest
-        explanation and timings, and a timeline of the decisions seen since it opened.
+        A page that reads only this public API: live and recent sessions; per session the
+        occupancy map with the trajectory and targets, the scene graph, the explanation and
+        timings, and a timeline over the session's decision history (the graph as it was at
+        each step); and fleet and LLM plots from `/metrics` and `/v1/llm`.
         Served with `Cache-Control: no-cache` and a strong `ETag` (304 on `If-None-Match`).
       responses:
         '200':
@@ -220,34 +280,72 @@ paths:
             text/html:
               schema: { type: string }
         '304': { description: Not modified (the `If-None-Match` tag matched) }
-  /assets/app.js:
+  /assets/{file}:
     get:
-      operationId: dashboardScript
-      summary: The dashboard's script
+      operationId: dashboardAsset
+      summary: "The dashboard's style sheet and top-level ES modules (main.js, api.js, sessions.js, fleet.js and helpers)"
+      parameters:
+        - name: file
+          in: path
+          required: true
+          schema: { type: string }
       responses:
         '200':
-          description: JavaScript
+          description: The file, with its content type
           headers:
             ETag: { schema: { type: string } }
             Cache-Control: { schema: { type: string, const: no-cache } }
           content:
             text/javascript:
               schema: { type: string }
+            text/css:
+              schema: { type: string }
         '304': { description: Not modified (the `If-None-Match` tag matched) }
-  /assets/style.css:
+        '404': { $ref: '#/components/responses/Problem' }
+  /assets/session/{file}:
     get:
-      operationId: dashboardStyle
-      summary: The dashboard's style sheet
+      operationId: dashboardSessionModule
+      summary: "The dashboard's session-view ES modules (view.js, stream.js, timeline.js, map.js, graph.js and helpers)"
+      parameters:
+        - name: file
+          in: path
+          required: true
+          schema: { type: string }
       responses:
         '200':
-          description: CSS
+          description: The file, with its content type
           headers:
             ETag: { schema: { type: string } }
             Cache-Control: { schema: { type: string, const: no-cache } }
           content:
+            text/javascript:
+              schema: { type: string }
             text/css:
               schema: { type: string }
         '304': { description: Not modified (the `If-None-Match` tag matched) }
+        '404': { $ref: '#/components/responses/Problem' }
+  /assets/vendor/{file}:
+    get:
+      operationId: dashboardVendorModule
+      summary: 'The bundled graph and chart libraries (libs.js: cytoscape.js with fcose, and uPlot, from npm at build time), or a module saying they are absent'
+      parameters:
+        - name: file
+          in: path
+          required: true
+          schema: { type: string }
+      responses:
+        '200':
+          description: The file, with its content type
+          headers:
+            ETag: { schema: { type: string } }
+            Cache-Control: { schema: { type: string, const: no-cache } }
+          content:
+            text/javascript:
+              schema: { type: string }
+            text/css:
+              schema: { type: string }
+        '304': { description: Not modified (the `If-None-Match` tag matched) }
+        '404': { $ref: '#/components/responses/Problem' }
 components:
   parameters:
     SessionId:
@@ -364,6 +462,43 @@ components:
         last_decision_at_s: { type: [number, 'null'] }
         error: { type: [string, 'null'] }
         reasoning: { $ref: '#/components/schemas/ReasoningStats' }
+        outcome:
+          type: string
+          enum: [unfinished, found, gave_up, budget]
+          description: How the search ended (from the decision in mode done), unfinished until then
+        close_reason: { type: string, enum: [deleted, idle, shutdown, dropped], description: Why it closed; absent while open }
+        closed_at_s: { type: number, description: When it closed (Unix time); absent while open }
+    SessionList:
+      type: object
+      required: [sessions]
+      properties:
+        sessions:
+          type: array
+          items: { $ref: '#/components/schemas/Session' }
+    DecisionRecord:
+      type: object
+      required: [decided_at_s, graph_version, position, heading_rad, decision]
+      properties:
+        decided_at_s: { type: number, description: Unix time the decision was made }
+        graph_version: { type: integer, description: "The scene graph's version right after this decision (for GET .../graph?version=)" }
+        position:
+          type: array
+          items: { type: number }
+          minItems: 3
+          maxItems: 3
+          description: "The camera position [x, y, z] of the frame that led to this decision, metres, world frame (the trajectory)"
+        heading_rad: { type: number, description: "That frame's camera heading: optical axis on the floor, radians counter-clockwise from world +x" }
+        decision: { $ref: '#/components/schemas/Decision' }
+    DecisionPage:
+      type: object
+      required: [session, decisions, dropped]
+      properties:
+        session: { $ref: '#/components/schemas/Session' }
+        decisions:
+          type: array
+          items: { $ref: '#/components/schemas/DecisionRecord' }
+        next_after_seq: { type: integer, description: "after_seq for the next page; absent at the newest decision kept" }
+        dropped: { type: integer, description: Oldest decisions no longer kept (bounded ring) }
     LlmStatus:
       type: object
       required: [enabled]

@@ -12,12 +12,16 @@ fi
 bash scripts/fetch_scenes.sh
 
 # The dashboard's browser test (tests/dashboard.rs): Debian's Chromium, and npm
-# playwright-core (it drives that Chromium; no browser is ever downloaded through it).
+# playwright-core (it drives that Chromium; no browser is ever downloaded through it) and
+# axe-core (the accessibility check).
 if [ ! -x /usr/bin/chromium ]; then
   apt-get update
   DEBIAN_FRONTEND=noninteractive apt-get install -y chromium
 fi
-if [ ! -d tests/dashboard/node_modules/playwright-core ]; then
+# The dashboard's libraries, bundled into the binary by build.rs (before anything builds).
+bash scripts/dashboard_libs.sh
+if [ ! -d tests/dashboard/node_modules/playwright-core ] || [ ! -d tests/dashboard/node_modules/axe-core ] ||
+  [ tests/dashboard/package-lock.json -nt tests/dashboard/node_modules/.package-lock.json ]; then
   if ! command -v npm >/dev/null 2>&1; then
     echo "node and npm are required for the dashboard test (Node.js 20 or newer)" >&2
     exit 1

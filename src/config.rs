@@ -24,6 +24,9 @@ pub struct Config {
     /// `[[llm.endpoints]] base_url = "http://gpu-host:8000/v1"`, `model = "..."`,
     /// `dialect = "json_schema"`. No endpoints: only the embedded reasoner is offered.
     pub llm: crate::llm::LlmConfig,
+    /// What is kept of each session's decisions and graph versions, and of closed
+    /// sessions, for `GET /v1/sessions/{id}/decisions` and the dashboard's timeline.
+    pub history: crate::session::HistoryConfig,
     pub log: LogConfig,
 }
 
@@ -324,6 +327,12 @@ impl Config {
             bad.push(format!(
                 "log.format must be text or json, got {:?}",
                 self.log.format
+            ));
+        }
+        if !(self.history.recent_ttl_s.is_finite() && self.history.recent_ttl_s >= 0.0) {
+            bad.push(format!(
+                "history.recent_ttl_s must be a number of seconds, got {}",
+                self.history.recent_ttl_s
             ));
         }
         bad.extend(self.llm.problems());

@@ -3,11 +3,17 @@
 //! `tests/dashboard/node_modules`; `scripts/test.sh` installs both) against the real server
 //! while the synthetic room robot drives a session to the bed.
 //!
-//! The browser half is `tests/dashboard/e2e.mjs`. They talk over the script's stdin and
-//! stdout, one line each: the script says `READY` once the session page is live, the test
-//! drives the rest of the run and answers `LAST {summary, step, seq, received}`; the
-//! script checks the page, says `DELETE`, the test deletes the session and answers
-//! `DELETED`, and the script checks the closed banner. Screenshots land in `target/dashboard-screenshots/`.
+//! The browser half is `tests/dashboard/e2e.mjs` (helpers in `lib.mjs`). They talk over
+//! the script's stdin and stdout, one line each: the script says `READY` once the session
+//! page is live, the test drives the rest of the run and answers `LAST {summary, step,
+//! seq}`; the script checks the page, the node details, the timeline and the
+//! accessibility scan, opens the fleet view and says `FLEET`; the test drives a second
+//! session until the script says `PLOTTED` (the page has plotted that traffic), answers
+//! `DRIVEN`; the script checks the 300-node graph (a browser-side fixture for the second
+//! session's graph) and its frame time, then says `DELETE`; the test deletes the first
+//! session and answers `DELETED`, and the script checks the closed banner, scrubs the closed
+//! session's timeline and reopens it from its history. Screenshots (1280 and 400 px wide)
+//! land in `target/dashboard-screenshots/`.
 
 // Test code: a failure should be loud, so unwrap, expect and panic are fine here.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -35,10 +41,22 @@ fn manifest_dir() -> PathBuf {
 async fn assets_are_served_with_their_types_and_cache_headers() {
     let server = TestServer::start(|_| {}).await;
     let client = reqwest::Client::new();
+    let js = "text/javascript; charset=utf-8";
+    let css = "text/css; charset=utf-8";
     for (path, content_type) in [
         ("/", "text/html; charset=utf-8"),
-        ("/assets/app.js", "text/javascript; charset=utf-8"),
-        ("/assets/style.css", "text/css; charset=utf-8"),
+        ("/assets/style.css", css),
+        ("/assets/main.js", js),
+        ("/assets/api.js", js),
+        ("/assets/sessions.js", js),
+        ("/assets/fleet.js", js),
+        ("/assets/session/view.js", js),
+        ("/assets/session/stream.js", js),
+        ("/assets/session/timeline.js", js),
+        ("/assets/session/map.js", js),
+        ("/assets/session/graph.js", js),
+        ("/assets/vendor/libs.js", js),
+        ("/assets/vendor/libs.css", css),
     ] {
         let resp = client.get(server.url(path)).send().await.expect("get");
         assert_eq!(resp.status(), 200, "{path}");
@@ -54,9 +72,18 @@ async fn assets_are_served_with_their_types_and_cache_headers() {
         let body = resp.text().await.expect("body");
         assert!(!body.is_empty(), "{path}");
         if path == "/" {
-            assert!(body.contains("/assets/app.js") && body.contains("/assets/style.css"));
+            assert!(body.contains(r#"<script type="module" src="/assets/main.js"></script>"#));
+            assert!(body.contains("/assets/style.css") && body.contains("/assets/vendor/libs.css"));
             let csp = h["content-security-policy"].to_str().expect("csp");
             assert!(csp.contains("default-src 'none'"), "{csp}");
+            assert!(csp.contains("script-src 'self';"), "{csp}");
+            assert!(!csp.contains("unsafe"), "{csp}");
+        }
+        if path == "/assets/vendor/libs.js" {
+            assert!(
+                body.contains("available"),
+                "libs.js says whether the libraries are there"
+            );
         }
         let again = client
             .get(server.url(path))
@@ -66,6 +93,16 @@ async fn assets_are_served_with_their_types_and_cache_headers() {
             .expect("conditional get");
         assert_eq!(again.status(), 304, "{path} revalidates");
         assert_eq!(again.headers()["etag"].to_str().ok(), Some(etag.as_str()));
+    }
+    for path in [
+        "/assets/nope.js",
+        "/assets/session/nope.js",
+        "/assets/vendor/nope.js",
+    ] {
+        let resp = client.get(server.url(path)).send().await.expect("get");
+        assert_eq!(resp.status(), 404, "{path}");
+        let p: Value = resp.json().await.expect("problem");
+        assert_eq!(p["type"], "urn:sgnav:problem:route-not-found", "{path}");
     }
     server.stop().await.expect("clean stop");
 }
@@ -97,12 +134,13 @@ struct Script {
 }
 
 impl Script {
-    fn spawn(dir: &Path, base: &str, session: &str, shots: &Path) -> Self {
+    fn spawn(dir: &Path, base: &str, session: &str, shots: &Path, big: &str) -> Self {
         let mut child = Command::new("node")
             .arg(dir.join("e2e.mjs"))
             .arg(base)
             .arg(session)
             .arg(shots)
+            .arg(big)
             .current_dir(dir)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -242,6 +280,13 @@ fn prerequisites(dashboard_dir: &Path) {
         "dashboard e2e: npm package playwright-core is missing from {}: {fix}",
         dashboard_dir.join("node_modules").display()
     );
+    assert!(
+        dashboard_dir
+            .join("node_modules/axe-core/axe.min.js")
+            .exists(),
+        "dashboard e2e: npm package axe-core is missing from {}: {fix}",
+        dashboard_dir.join("node_modules").display()
+    );
     let node = std::process::Command::new("node").arg("--version").output();
     assert!(
         node.as_ref().is_ok_and(|o| o.status.success()),
@@ -260,14 +305,18 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     let server = TestServer::start(|_| {}).await;
     let client = reqwest::Client::new();
     let id = create_session(&client, &server, "bed", "fbe").await;
-    let mut drive = Drive {
+    let big = create_session(&client, &server, "lamp", "fbe").await;
+    let drive_for = |session: &str| Drive {
         client: client.clone(),
-        url: server.url(&format!("/v1/sessions/{id}/frames")),
+        url: server.url(&format!("/v1/sessions/{session}/frames")),
         room: Room::simple(),
         robot: Robot::new([-2.2, -1.8], 0.0),
         seq: 0,
         last: Value::Null,
     };
+    let mut drive = drive_for(&id);
+    let mut other = drive_for(&big);
+    other.step().await;
     // Until the bed is seen, so the map and the graph have something to show.
     while drive.last.get("goal_candidate").is_none() {
         assert!(drive.seq < 80, "the bed is seen within 80 frames");
@@ -275,7 +324,7 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     }
     let seen_at = drive.seq;
 
-    let mut script = Script::spawn(&dashboard_dir, &server.base, &id, &shots);
+    let mut script = Script::spawn(&dashboard_dir, &server.base, &id, &shots, &big);
     script.expect_line("READY").await;
 
     // The page is live: the rest of the run, at least a few decisions, until done. They
@@ -294,9 +343,31 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
         "summary": last["explanation"]["summary"],
         "step": last["step"],
         "seq": last["seq"],
-        "received": drive.seq - seen_at,
     });
     script.send(&format!("LAST {expected}")).await;
+
+    // Traffic for the fleet view, until the page has plotted it.
+    script.expect_line("FLEET").await;
+    loop {
+        other.step().await;
+        match script.lines.try_recv() {
+            Ok(line) if line.trim() == "PLOTTED" => break,
+            Ok(line) => panic!(
+                "dashboard e2e: expected PLOTTED, got {line:?}\n{}",
+                script.finish_log().await
+            ),
+            Err(mpsc::error::TryRecvError::Empty) => {}
+            Err(mpsc::error::TryRecvError::Disconnected) => panic!(
+                "dashboard e2e: the script ended before PLOTTED\n{}",
+                script.finish_log().await
+            ),
+        }
+        assert!(
+            other.seq < 20_000,
+            "the fleet view plots the traffic of 20,000 frames"
+        );
+    }
+    script.send("DRIVEN").await;
 
     script.expect_line("DELETE").await;
     let resp = client
@@ -315,7 +386,17 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
         "dashboard e2e failed ({status}); screenshots in {}\n{log}",
         shots.display()
     );
-    for name in ["session-1280x800.png", "session-400x800.png"] {
+    for name in [
+        "sessions-1280x800.png",
+        "sessions-400x800.png",
+        "session-1280x800.png",
+        "session-400x800.png",
+        "fleet-1280x800.png",
+        "fleet-400x800.png",
+        "graph-300-1280x800.png",
+        "session-closed-1280x800.png",
+        "session-closed-400x800.png",
+    ] {
         assert!(shots.join(name).exists(), "screenshot {name}");
     }
     server.stop().await.expect("clean stop");

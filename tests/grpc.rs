@@ -165,6 +165,7 @@ async fn navigate_stream_finds_the_goal_and_reports_bad_frames_in_band() {
     let graph = grpc
         .get_graph(pb::GetGraphRequest {
             session_id: id.clone(),
+            version: None,
         })
         .await
         .expect("graph")
@@ -178,6 +179,7 @@ async fn navigate_stream_finds_the_goal_and_reports_bad_frames_in_band() {
     let map = grpc
         .get_map(pb::GetMapRequest {
             session_id: id.clone(),
+            step: None,
         })
         .await
         .expect("map")
@@ -225,7 +227,9 @@ async fn unary_calls_and_error_codes() {
     assert_eq!(got.frames, 1);
     assert_eq!(got.last_seq, Some(1));
     let list = grpc
-        .list_sessions(pb::ListSessionsRequest {})
+        .list_sessions(pb::ListSessionsRequest {
+            include_recent: false,
+        })
         .await
         .expect("list")
         .into_inner();

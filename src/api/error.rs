@@ -27,6 +27,8 @@ pub enum ApiError {
     },
     #[error("{0}")]
     SessionNotFound(String),
+    #[error("{0}")]
+    SnapshotGone(String),
     #[error("no route for {0}")]
     RouteNotFound(String),
     #[error("method not allowed for this route")]
@@ -53,7 +55,9 @@ impl ApiError {
             Self::Malformed { .. } => StatusCode::BAD_REQUEST,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             Self::Invalid { .. } | Self::Unsupported { .. } => StatusCode::UNPROCESSABLE_ENTITY,
-            Self::SessionNotFound(_) | Self::RouteNotFound(_) => StatusCode::NOT_FOUND,
+            Self::SessionNotFound(_) | Self::RouteNotFound(_) | Self::SnapshotGone(_) => {
+                StatusCode::NOT_FOUND
+            }
             Self::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
             Self::StaleSequence(_) => StatusCode::CONFLICT,
             Self::SessionBusy { .. } | Self::TooManySessions { .. } => {
@@ -72,6 +76,7 @@ impl ApiError {
             Self::Invalid { .. } => "invalid-input",
             Self::Unsupported { .. } => "unsupported-option",
             Self::SessionNotFound(_) => "session-not-found",
+            Self::SnapshotGone(_) => "snapshot-gone",
             Self::RouteNotFound(_) => "route-not-found",
             Self::MethodNotAllowed => "method-not-allowed",
             Self::StaleSequence(_) => "stale-sequence",
@@ -90,6 +95,7 @@ impl ApiError {
             Self::Invalid { .. } => "Invalid input",
             Self::Unsupported { .. } => "Unsupported option",
             Self::SessionNotFound(_) => "Session not found",
+            Self::SnapshotGone(_) => "Snapshot no longer kept",
             Self::RouteNotFound(_) => "Route not found",
             Self::MethodNotAllowed => "Method not allowed",
             Self::StaleSequence(_) => "Stale frame sequence number",
@@ -107,7 +113,9 @@ impl ApiError {
             Self::Malformed { .. } | Self::Invalid { .. } => Code::InvalidArgument,
             Self::Unsupported { .. } => Code::Unimplemented,
             Self::PayloadTooLarge { .. } => Code::OutOfRange,
-            Self::SessionNotFound(_) | Self::RouteNotFound(_) => Code::NotFound,
+            Self::SessionNotFound(_) | Self::RouteNotFound(_) | Self::SnapshotGone(_) => {
+                Code::NotFound
+            }
             Self::MethodNotAllowed => Code::Unimplemented,
             Self::StaleSequence(_) => Code::Aborted,
             Self::SessionBusy { .. } | Self::TooManySessions { .. } => Code::ResourceExhausted,
@@ -178,6 +186,7 @@ impl ApiError {
                 retry_after_s,
             },
             SessionError::Draining => Self::Draining,
+            SessionError::SnapshotGone(_) => Self::SnapshotGone(e.to_string()),
         }
     }
 

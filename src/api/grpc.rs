@@ -7,6 +7,7 @@ use super::pb;
 use super::pb::navigator_server::Navigator;
 use crate::metrics::RejectLabels;
 use crate::session::Registry;
+use crate::session::history::{DEFAULT_PAGE, MAX_PAGE};
 use futures::Stream;
 use std::pin::Pin;
 use std::sync::Arc;
@@ -76,9 +77,15 @@ impl Navigator for NavigatorService {
 
     async fn list_sessions(
         &self,
-        _request: Request<pb::ListSessionsRequest>,
+        request: Request<pb::ListSessionsRequest>,
     ) -> Result<Response<pb::ListSessionsResponse>, Status> {
-        let sessions = self.registry.list().iter().map(conv::session).collect();
+        let include_recent = request.into_inner().include_recent;
+        let sessions = self
+            .registry
+            .list(include_recent)
+            .iter()
+            .map(conv::session)
+            .collect();
         Ok(Response::new(pb::ListSessionsResponse { sessions }))
     }
 
@@ -119,26 +126,62 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::GetGraphRequest>,
     ) -> Result<Response<pb::SceneGraph>, Status> {
-        let id = request.into_inner().session_id;
-        let graph = self
+        let req = request.into_inner();
+        let reject = |e| self.reject(ApiError::from_session(e, self.retry_after_s()));
+        let graph = match req.version {
+            Some(v) => conv::graph(&*self.registry.graph_at(&req.session_id, v).map_err(reject)?),
+            None => conv::graph(&self.registry.graph(&req.session_id).await.map_err(reject)?),
+        };
+        Ok(Response::new(graph))
+    }
+
+    async fn list_decisions(
+        &self,
+        request: Request<pb::ListDecisionsRequest>,
+    ) -> Result<Response<pb::ListDecisionsResponse>, Status> {
+        let req = request.into_inner();
+        let limit = match req.limit {
+            None => DEFAULT_PAGE,
+            Some(n) if n >= 1 && (n as usize) <= MAX_PAGE => n as usize,
+            Some(n) => {
+                return Err(self.reject(ApiError::Invalid {
+                    detail: format!("limit must be between 1 and {MAX_PAGE}, got {n}"),
+                    field: Some("limit".to_string()),
+                }));
+            }
+        };
+        let page = self
             .registry
-            .graph(&id)
-            .await
+            .decisions(&req.session_id, req.after_seq, limit)
             .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
-        Ok(Response::new(conv::graph(&graph)))
+        Ok(Response::new(conv::decision_page(&page)))
     }
 
     async fn get_map(
         &self,
         request: Request<pb::GetMapRequest>,
     ) -> Result<Response<pb::MapImage>, Status> {
-        let id = request.into_inner().session_id;
-        let map = self
-            .registry
-            .map_image(&id)
-            .await
-            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
-        Ok(Response::new(conv::map_image(map)))
+        let req = request.into_inner();
+        let reject = |e| self.reject(ApiError::from_session(e, self.retry_after_s()));
+        let map = match req.step {
+            Some(step) => {
+                let snap = self
+                    .registry
+                    .map_at(&req.session_id, step)
+                    .map_err(reject)?;
+                pb::MapImage {
+                    step: Some(snap.step),
+                    ..conv::map_image(snap.map)
+                }
+            }
+            None => conv::map_image(
+                self.registry
+                    .map_image(&req.session_id)
+                    .await
+                    .map_err(reject)?,
+            ),
+        };
+        Ok(Response::new(map))
     }
 
     type NavigateStream = NavigateStream;

@@ -7,8 +7,8 @@ use sgnav_core::navigation::MapImage;
 use sgnav_core::perception::{ImageData, RawDetection, RawFrame, RawImage, RawMask};
 
 pub use sgnav_client::convert::{
-    create_request_from_pb as create_request, decision_to_pb as decision, graph_to_pb as graph,
-    session_to_pb as session,
+    create_request_from_pb as create_request, decision_page_to_pb as decision_page,
+    decision_to_pb as decision, graph_to_pb as graph, session_to_pb as session,
 };
 
 /// Arrays of the wrong length become NaN-filled so validation names the field.
@@ -66,5 +66,6 @@ pub fn map_image(m: MapImage) -> pb::MapImage {
         origin_x_m: m.origin_x_m,
         origin_y_m: m.origin_y_m,
         cell_m: m.cell_m,
+        step: None,
     }
 }

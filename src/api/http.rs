@@ -5,11 +5,14 @@ use super::dto::{FrameJson, Health, SessionList, raw_frame};
 use super::error::ApiError;
 use super::json::ApiJson;
 use super::sse;
+use crate::session::history::{DEFAULT_PAGE, MAX_PAGE};
 use crate::session::{CreateSessionRequest, Registry};
 use axum::Router;
-use axum::extract::{FromRequest, Path, State};
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{FromRequest, Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use std::collections::HashMap;
 use std::sync::Arc;
 
 #[derive(Clone)]
@@ -44,6 +47,7 @@ http_routes! {
     DELETE "/v1/sessions/{id}" => delete_session,
     POST "/v1/sessions/{id}/frames" => submit_frame,
     GET "/v1/sessions/{id}/graph" => get_graph,
+    GET "/v1/sessions/{id}/decisions" => get_decisions,
     GET "/v1/sessions/{id}/map.png" => get_map,
     GET "/v1/sessions/{id}/events" => sse::session_events,
     GET "/v1/llm" => llm_status,
@@ -51,8 +55,9 @@ http_routes! {
     GET "/readyz" => readyz,
     GET "/metrics" => metrics,
     GET "/" => super::dashboard::index,
-    GET "/assets/app.js" => super::dashboard::app_js,
-    GET "/assets/style.css" => super::dashboard::style_css,
+    GET "/assets/{file}" => super::dashboard::asset,
+    GET "/assets/session/{file}" => super::dashboard::session_asset,
+    GET "/assets/vendor/{file}" => super::dashboard::vendor_asset,
 }
 
 pub fn router(state: AppState) -> Router {
@@ -86,10 +91,67 @@ async fn create_session(
     Ok((StatusCode::CREATED, headers, axum::Json(info)).into_response())
 }
 
-async fn list_sessions(State(st): State<AppState>) -> axum::Json<SessionList> {
-    axum::Json(SessionList {
-        sessions: st.registry.list(),
+/// The query string as name → value; a string that is not one is a 400.
+type QueryParams = Result<Query<HashMap<String, String>>, QueryRejection>;
+
+fn query_params(q: QueryParams) -> Result<HashMap<String, String>, ApiError> {
+    q.map(|Query(m)| m).map_err(|e| ApiError::Malformed {
+        detail: format!("query string: {e}"),
+        field: None,
     })
+}
+
+/// `name` parsed as `T`, or `None` when absent; a value that does not parse is a 400
+/// naming `query.<name>`.
+fn query_value<T: std::str::FromStr>(
+    params: &HashMap<String, String>,
+    name: &str,
+    what: &str,
+) -> Result<Option<T>, ApiError> {
+    params
+        .get(name)
+        .map(|v| {
+            v.parse::<T>().map_err(|_| ApiError::Malformed {
+                detail: format!("{name} must be {what}, got {v:?}"),
+                field: Some(format!("query.{name}")),
+            })
+        })
+        .transpose()
+}
+
+async fn list_sessions(
+    State(st): State<AppState>,
+    query: QueryParams,
+) -> Result<axum::Json<SessionList>, ApiError> {
+    let params = query_params(query)?;
+    let include_recent =
+        query_value::<bool>(&params, "include_recent", "true or false")?.unwrap_or(false);
+    Ok(axum::Json(SessionList {
+        sessions: st.registry.list(include_recent),
+    }))
+}
+
+/// `GET /v1/sessions/{id}/decisions?after_seq=N&limit=M`: one page of the history.
+#[tracing::instrument(skip_all, fields(session_id = %id))]
+async fn get_decisions(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    query: QueryParams,
+) -> Result<Response, ApiError> {
+    let params = query_params(query)?;
+    let after_seq = query_value::<u64>(&params, "after_seq", "a non-negative integer")?;
+    let limit = query_value::<usize>(&params, "limit", "an integer")?.unwrap_or(DEFAULT_PAGE);
+    if !(1..=MAX_PAGE).contains(&limit) {
+        return Err(ApiError::Malformed {
+            detail: format!("limit must be between 1 and {MAX_PAGE}, got {limit}"),
+            field: Some("query.limit".to_string()),
+        });
+    }
+    let page = st
+        .registry
+        .decisions(&id, after_seq, limit)
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    Ok(axum::Json(page).into_response())
 }
 
 #[tracing::instrument(skip_all, fields(session_id = %id))]
@@ -145,23 +207,39 @@ async fn submit_frame(
 async fn get_graph(
     State(st): State<AppState>,
     Path(id): Path<String>,
+    query: QueryParams,
 ) -> Result<Response, ApiError> {
-    let graph = st
-        .registry
-        .graph(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
-    Ok(axum::Json(graph).into_response())
+    let params = query_params(query)?;
+    let reject = |e| ApiError::from_session(e, st.retry_after_s());
+    match query_value::<u64>(&params, "version", "a non-negative integer")? {
+        Some(v) => {
+            let graph = st.registry.graph_at(&id, v).map_err(reject)?;
+            Ok(axum::Json(graph.as_ref()).into_response())
+        }
+        None => {
+            let graph = st.registry.graph(&id).await.map_err(reject)?;
+            Ok(axum::Json(graph).into_response())
+        }
+    }
 }
 
 #[tracing::instrument(skip_all, fields(session_id = %id))]
-async fn get_map(State(st): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
-    let map = st
-        .registry
-        .map_image(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+async fn get_map(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    query: QueryParams,
+) -> Result<Response, ApiError> {
+    let params = query_params(query)?;
+    let reject = |e| ApiError::from_session(e, st.retry_after_s());
     let mut headers = HeaderMap::new();
+    let map = match query_value::<u64>(&params, "step", "a non-negative integer")? {
+        Some(step) => {
+            let snap = st.registry.map_at(&id, step).map_err(reject)?;
+            headers.insert("x-sgnav-map-step", HeaderValue::from(snap.step));
+            snap.map
+        }
+        None => st.registry.map_image(&id).await.map_err(reject)?,
+    };
     headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
     headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     for (name, value) in [

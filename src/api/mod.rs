@@ -117,6 +117,7 @@ pub async fn serve(
     let metrics = Arc::new(Metrics::new());
     let registry = Registry::new(cfg.clone(), metrics)?;
     let App { router, health } = build_app(registry.clone()).await?;
+    dashboard::log_libraries();
     let signalled = CancellationToken::new();
     let drain = {
         let registry = registry.clone();

@@ -2,9 +2,10 @@
 //! its bounded mailbox, so no lock guards the map or the planner.
 
 use super::error::SessionError;
+use super::history::{AgentPlace, HistoryStore};
 use super::spec::SessionSpec;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
-use sgnav_client::wire::{Decision, SceneGraph};
+use sgnav_client::wire::{Decision, Mode, SceneGraph, SessionOutcome, TargetKind};
 use sgnav_core::navigation::{MapImage, Navigator};
 use sgnav_core::perception::Frame;
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -67,6 +68,24 @@ pub(crate) struct Actor {
     pub last: Option<(u64, Arc<Decision>)>,
     pub failed: Option<String>,
     pub graph_version: u64,
+    /// Where this session's decisions, graph snapshots and final state are kept.
+    pub history: Arc<dyn HistoryStore>,
+}
+
+/// How the search ended, judged at the first decision in mode `done`: at a goal object it
+/// was found; past the step budget it ran out; otherwise it gave up (nothing left to
+/// explore or verify). `None` for any other decision.
+pub(crate) fn outcome_of(d: &Decision, max_steps: u32) -> Option<SessionOutcome> {
+    if d.mode != Mode::Done {
+        return None;
+    }
+    Some(if d.target.kind == TargetKind::Object {
+        SessionOutcome::Found
+    } else if d.step > u64::from(max_steps) {
+        SessionOutcome::Budget
+    } else {
+        SessionOutcome::GaveUp
+    })
 }
 
 pub(crate) fn unix_now_s() -> f64 {
@@ -95,6 +114,7 @@ impl Actor {
         cancel: CancellationToken,
         shutdown: CancellationToken,
     ) -> &'static str {
+        self.snapshot_graph();
         let mut deadline = tokio::time::Instant::now() + self.idle_timeout;
         let reason = loop {
             tokio::select! {
@@ -111,7 +131,24 @@ impl Actor {
                 },
             }
         };
-        self.info.send_modify(|i| i.state = SessionState::Closed);
+        let now = unix_now_s();
+        self.info.send_modify(|i| {
+            if i.state != SessionState::Failed {
+                i.state = SessionState::Closed;
+            }
+            i.close_reason = Some(reason.to_string());
+            i.closed_at_s = Some(now);
+        });
+        // The last map, for the recent-sessions window (a failed navigator is not asked).
+        let map = match self.failed {
+            Some(_) => None,
+            None => {
+                let nav = &self.nav;
+                catch_unwind(AssertUnwindSafe(|| nav.map_image())).ok()
+            }
+        };
+        self.history
+            .close(&self.id, self.info.borrow().clone(), map);
         // Nobody listening is fine: the session is going away either way.
         let _ = self.events.send(SessionEvent::Closed { reason });
         reason
@@ -143,6 +180,33 @@ impl Actor {
             Command::Graph { reply } => {
                 let _ = reply.send(Ok(crate::contract::graph(self.nav.graph(&self.id))));
             }
+        }
+    }
+
+    /// Keeps the graph as it is now in the history, at its version.
+    fn snapshot_graph(&mut self) {
+        let nav = &self.nav;
+        let id = &self.id;
+        match catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id)))) {
+            Ok(g) => self.history.record_graph(&self.id, Arc::new(g)),
+            Err(payload) => tracing::warn!(
+                session_id = %self.id,
+                panic = %panic_message(payload.as_ref()),
+                "graph snapshot for the history failed"
+            ),
+        }
+    }
+
+    /// Keeps the map as it is now in the history, for the timeline's step `step`.
+    fn snapshot_map(&mut self, step: u64) {
+        let nav = &self.nav;
+        match catch_unwind(AssertUnwindSafe(|| nav.map_image())) {
+            Ok(map) => self.history.record_map(&self.id, step, map),
+            Err(payload) => tracing::warn!(
+                session_id = %self.id,
+                panic = %panic_message(payload.as_ref()),
+                "map snapshot for the history failed"
+            ),
         }
     }
 
@@ -310,6 +374,7 @@ impl Actor {
         self.last = Some((decision.seq, decision.clone()));
         let now = unix_now_s();
         let (step, mode, seq) = (decision.step, decision.mode, decision.seq);
+        let outcome = outcome_of(&decision, self.spec.options.max_steps);
         let (chains_run, cache_hits) = self.nav.reasoning_counts();
         let uncached = self.nav.uncached_protocol_requests();
         if let Some(r) = &self.llm {
@@ -339,11 +404,31 @@ impl Actor {
             i.mode = mode;
             i.last_seq = Some(seq);
             i.last_decision_at_s = Some(now);
+            if let Some(o) = outcome
+                && i.outcome == SessionOutcome::Unfinished
+            {
+                i.outcome = o;
+            }
         });
-        let _ = self.events.send(SessionEvent::Decision(decision.clone()));
+        // The snapshot first: a client that reads this decision's graph version finds it.
         let version = self.nav.graph_version();
-        if version != self.graph_version {
+        let graph_changed = version != self.graph_version;
+        if graph_changed {
             self.graph_version = version;
+            self.snapshot_graph();
+        }
+        if self.history.wants_map(&self.id, step) {
+            self.snapshot_map(step);
+        }
+        let position = frame.pose.position();
+        let place = AgentPlace {
+            position: [position.x, position.y, position.z].map(f64::from),
+            heading_rad: f64::from(frame.pose.yaw_rad()),
+        };
+        self.history
+            .record_decision(&self.id, now, version, place, decision.clone());
+        let _ = self.events.send(SessionEvent::Decision(decision.clone()));
+        if graph_changed {
             let (nodes, edges) = self.nav.graph_size();
             let _ = self.events.send(SessionEvent::Graph {
                 version,

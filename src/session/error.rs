@@ -16,4 +16,7 @@ pub enum SessionError {
     Draining,
     #[error("session {0} closed while the request was in flight")]
     Closed(String),
+    /// A graph version or map step older than any snapshot the history still keeps.
+    #[error("{0}")]
+    SnapshotGone(String),
 }

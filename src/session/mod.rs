@@ -2,6 +2,7 @@
 
 mod actor;
 mod error;
+pub mod history;
 mod registry;
 pub mod spec;
 
@@ -10,5 +11,6 @@ pub use actor::{
     ReasoningStats, SessionEvent, SessionInfo, SessionState,
 };
 pub use error::SessionError;
+pub use history::{HistoryConfig, HistoryStore, MemoryHistory};
 pub use registry::{Admission, CreateError, FrameError, Registry, SessionHandle};
 pub use spec::{CreateSessionRequest, SessionSpec, SpecError};

@@ -1,15 +1,18 @@
 //! The session registry: creates actors, routes requests to them by id, and decodes
-//! frames before they reach an actor so a bad frame never costs a session its turn.
+//! frames before they reach an actor so a bad frame never costs a session its turn. It
+//! also answers from the [`HistoryStore`] for what outlives an actor: decision pages,
+//! graph snapshots, and the final state and map of recently closed sessions.
 
 use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix_now_s};
 use super::error::SessionError;
+use super::history::{GraphLookupError, HistoryStore, MapSnapshot, MemoryHistory};
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
 use crate::config::Config;
 use crate::llm::LlmPool;
 use crate::llm::LlmReasoner;
 use crate::metrics::{Metrics, OutcomeLabels};
 use dashmap::DashMap;
-use sgnav_client::wire::{Decision, SceneGraph};
+use sgnav_client::wire::{Decision, DecisionPage, SceneGraph};
 use sgnav_core::navigation::{MapImage, Navigator};
 use sgnav_core::perception::{self, Limits, PerceptionError, RawFrame};
 use sgnav_core::reasoning::{EmbeddedReasoner, Reasoner};
@@ -91,6 +94,8 @@ pub struct Registry {
     /// Stops the actors once the API has drained.
     shutdown: CancellationToken,
     tasks: TaskTracker,
+    /// Decisions, graph snapshots and closed sessions (in memory today).
+    history: Arc<dyn HistoryStore>,
 }
 
 impl Registry {
@@ -106,7 +111,9 @@ impl Registry {
             min_detection_score: 0.0,
             max_image_pixels: cfg.perception.max_image_pixels,
         };
+        let history: Arc<dyn HistoryStore> = Arc::new(MemoryHistory::new(cfg.history.clone()));
         Ok(Arc::new(Self {
+            history,
             sessions: DashMap::new(),
             reasoner,
             embedded,
@@ -199,6 +206,9 @@ impl Registry {
             last_decision_at_s: None,
             error: None,
             reasoning: Default::default(),
+            outcome: Default::default(),
+            close_reason: None,
+            closed_at_s: None,
         };
         let (tx, rx) = mpsc::channel(self.cfg.session.mailbox_capacity);
         let (info_tx, info_rx) = watch::channel(info.clone());
@@ -240,7 +250,9 @@ impl Registry {
             last: None,
             failed: None,
             graph_version: 0,
+            history: self.history.clone(),
         };
+        self.history.open(&id);
         let handle = SessionHandle {
             id: id.clone(),
             spec,
@@ -284,15 +296,70 @@ impl Registry {
             .ok_or_else(|| SessionError::NotFound(id.to_string()))
     }
 
-    /// Sessions ordered by creation time, so listings are stable.
-    pub fn list(&self) -> Vec<SessionInfo> {
+    /// Live sessions ordered by creation time, so listings are stable; with
+    /// `include_recent`, then the closed sessions still kept, newest first.
+    pub fn list(&self, include_recent: bool) -> Vec<SessionInfo> {
         let mut all: Vec<SessionInfo> = self.sessions.iter().map(|h| h.value().info()).collect();
         all.sort_by(|a, b| {
             a.created_at_s
                 .total_cmp(&b.created_at_s)
                 .then(a.session_id.cmp(&b.session_id))
         });
+        if include_recent {
+            let live: std::collections::HashSet<String> =
+                all.iter().map(|i| i.session_id.clone()).collect();
+            // A session closing right now can be in both; the live entry wins.
+            all.extend(
+                self.history
+                    .recent()
+                    .into_iter()
+                    .filter(|i| !live.contains(&i.session_id)),
+            );
+        }
         all
+    }
+
+    /// One page of a session's decisions, with the session as it is (live) or as it
+    /// ended (recently closed).
+    pub fn decisions(
+        &self,
+        id: &str,
+        after_seq: Option<u64>,
+        limit: usize,
+    ) -> Result<DecisionPage, SessionError> {
+        let info = match self.sessions.get(id) {
+            Some(h) => h.value().info(),
+            None => self
+                .history
+                .closed_info(id)
+                .ok_or_else(|| SessionError::NotFound(id.to_string()))?,
+        };
+        let page = self
+            .history
+            .decisions(id, after_seq, limit)
+            .ok_or_else(|| SessionError::NotFound(id.to_string()))?;
+        Ok(DecisionPage {
+            session: info,
+            decisions: page.decisions,
+            next_after_seq: page.next_after_seq,
+            dropped: page.dropped,
+        })
+    }
+
+    /// The graph as it was at `version` (the newest snapshot kept at or before it), for
+    /// live and recently closed sessions.
+    pub fn graph_at(&self, id: &str, version: u64) -> Result<Arc<SceneGraph>, SessionError> {
+        if !self.sessions.contains_key(id) && self.history.closed_info(id).is_none() {
+            return Err(SessionError::NotFound(id.to_string()));
+        }
+        self.history
+            .graph_at(id, Some(version))
+            .map_err(|e| match e {
+                GraphLookupError::UnknownSession(_) => SessionError::NotFound(id.to_string()),
+                GraphLookupError::VersionGone { .. } => {
+                    SessionError::SnapshotGone(format!("session {id}: {e}"))
+                }
+            })
     }
 
     pub fn delete(&self, id: &str) -> Result<(), SessionError> {
@@ -381,8 +448,25 @@ impl Registry {
         Ok(decision)
     }
 
+    /// The map as it was after the decision at `step` (the newest snapshot kept at or
+    /// before it), for live and recently closed sessions.
+    pub fn map_at(&self, id: &str, step: u64) -> Result<MapSnapshot, SessionError> {
+        if !self.sessions.contains_key(id) && self.history.closed_info(id).is_none() {
+            return Err(SessionError::NotFound(id.to_string()));
+        }
+        self.history.map_at(id, step).ok_or_else(|| {
+            SessionError::SnapshotGone(format!(
+                "session {id}: no map snapshot at or before step {step} is kept"
+            ))
+        })
+    }
+
+    /// The live map; for a recently closed session, its map when it ended.
     pub async fn map_image(&self, id: &str) -> Result<MapImage, SessionError> {
-        let handle = self.get(id)?;
+        let handle = match self.get(id) {
+            Ok(h) => h,
+            Err(e) => return self.history.closed_map(id).ok_or(e),
+        };
         let (reply, answer) = oneshot::channel();
         handle
             .tx
@@ -394,8 +478,21 @@ impl Registry {
             .map_err(|_| SessionError::Closed(id.to_string()))?
     }
 
+    /// The live graph; for a recently closed session, its last snapshot.
     pub async fn graph(&self, id: &str) -> Result<SceneGraph, SessionError> {
-        let handle = self.get(id)?;
+        let handle = match self.get(id) {
+            Ok(h) => h,
+            Err(e) => {
+                if self.history.closed_info(id).is_none() {
+                    return Err(e);
+                }
+                return self
+                    .history
+                    .graph_at(id, None)
+                    .map(|g| g.as_ref().clone())
+                    .map_err(|_| e);
+            }
+        };
         let (reply, answer) = oneshot::channel();
         handle
             .tx

@@ -303,6 +303,7 @@ impl Client {
                 .clone()
                 .get_map(pb::GetMapRequest {
                     session_id: id.to_string(),
+                    step: None,
                 })
                 .await
                 .map_err(from_status)?
@@ -328,6 +329,7 @@ impl Client {
                     .clone()
                     .get_graph(pb::GetGraphRequest {
                         session_id: id.to_string(),
+                        version: None,
                     })
                     .await
                     .map_err(from_status)?;

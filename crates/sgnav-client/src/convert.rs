@@ -6,10 +6,10 @@
 use crate::pb;
 use crate::wire::{
     Action, AgentRequest, AgentSpec, BBox3, CameraRequest, CameraSpec, CreateSessionRequest,
-    Decision, EdgeKind, EdgeRange, Explanation, FrontierInfo, GoalCandidate, GoalRejection,
-    GraphEdge, GraphNode, LabelCount, Mode, NodeKind, OptionsRequest, OptionsSpec, Problem,
-    Provenance, ReasoningStats, SceneGraph, SessionInfo, SessionState, SubgraphExplanation, Target,
-    TargetKind, Timings,
+    Decision, DecisionPage, DecisionRecord, EdgeKind, EdgeRange, Explanation, FrontierInfo,
+    GoalCandidate, GoalRejection, GraphEdge, GraphNode, LabelCount, Mode, NodeKind, OptionsRequest,
+    OptionsSpec, Problem, Provenance, ReasoningStats, SceneGraph, SessionInfo, SessionOutcome,
+    SessionState, SubgraphExplanation, Target, TargetKind, Timings,
 };
 
 /// A message that does not hold a valid wire value.
@@ -377,6 +377,9 @@ pub fn session_to_pb(i: &SessionInfo) -> pb::Session {
         reasoning_chains: i.reasoning.chains_run,
         reasoning_cache_hits: i.reasoning.cache_hits,
         reasoning: Some(reasoning_to_pb(&i.reasoning)),
+        outcome: i.outcome.as_str().to_string(),
+        close_reason: i.close_reason.clone(),
+        closed_at_s: i.closed_at_s,
     }
 }
 
@@ -427,6 +430,63 @@ pub fn session_from_pb(s: pb::Session) -> Result<SessionInfo, ConvertError> {
         last_decision_at_s: s.last_decision_at_s,
         error: s.error,
         reasoning: s.reasoning.map(reasoning_from_pb).unwrap_or_default(),
+        outcome: if s.outcome.is_empty() {
+            SessionOutcome::Unfinished
+        } else {
+            parse::<SessionOutcome>("outcome", &s.outcome)?
+        },
+        close_reason: s.close_reason,
+        closed_at_s: s.closed_at_s,
+    })
+}
+
+pub fn decision_page_to_pb(p: &DecisionPage) -> pb::ListDecisionsResponse {
+    pb::ListDecisionsResponse {
+        session: Some(session_to_pb(&p.session)),
+        decisions: p
+            .decisions
+            .iter()
+            .map(|r| pb::DecisionRecord {
+                decided_at_s: r.decided_at_s,
+                graph_version: r.graph_version,
+                decision: Some(decision_to_pb(&r.decision)),
+                position: r.position.to_vec(),
+                heading_rad: r.heading_rad,
+            })
+            .collect(),
+        next_after_seq: p.next_after_seq,
+        dropped: p.dropped,
+    }
+}
+
+pub fn decision_page_from_pb(p: pb::ListDecisionsResponse) -> Result<DecisionPage, ConvertError> {
+    let session = p.session.ok_or_else(|| bad("session", "missing"))?;
+    let decisions = p
+        .decisions
+        .into_iter()
+        .map(|r| {
+            let decision = r
+                .decision
+                .ok_or_else(|| bad("decisions.decision", "missing"))?;
+            let position: [f64; 3] = r
+                .position
+                .as_slice()
+                .try_into()
+                .map_err(|_| bad("decisions.position", "needs 3 numbers"))?;
+            Ok(DecisionRecord {
+                decided_at_s: r.decided_at_s,
+                graph_version: r.graph_version,
+                position,
+                heading_rad: r.heading_rad,
+                decision: decision_from_pb(decision)?,
+            })
+        })
+        .collect::<Result<Vec<_>, ConvertError>>()?;
+    Ok(DecisionPage {
+        session: session_from_pb(session)?,
+        decisions,
+        next_after_seq: p.next_after_seq,
+        dropped: p.dropped,
     })
 }
 

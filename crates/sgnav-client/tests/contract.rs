@@ -290,6 +290,36 @@ fn session() -> SessionInfo {
             cache_hits: 10,
             cache_hit_rate: Some(0.5),
         },
+        outcome: SessionOutcome::Found,
+        close_reason: Some("deleted".into()),
+        closed_at_s: Some(1.5e9 + 9.0),
+    }
+}
+
+fn decision_page() -> DecisionPage {
+    let mut later = decision();
+    later.seq += 1;
+    later.step += 1;
+    DecisionPage {
+        session: session(),
+        decisions: vec![
+            DecisionRecord {
+                decided_at_s: 1.5e9 + 1.0,
+                graph_version: 3,
+                position: [1.0, -2.0, 0.9],
+                heading_rad: 1.25,
+                decision: decision(),
+            },
+            DecisionRecord {
+                decided_at_s: 1.5e9 + 1.5,
+                graph_version: 4,
+                position: [1.25, -2.0, 0.9],
+                heading_rad: 1.25,
+                decision: later,
+            },
+        ],
+        next_after_seq: Some(8),
+        dropped: 2,
     }
 }
 
@@ -339,6 +369,23 @@ fn responses_match_the_spec_field_by_field() {
     assert_fits("SceneGraph", &graph());
     assert_fits("Session", &session());
     assert_fits("Problem", &problem());
+    assert_fits("DecisionPage", &decision_page());
+    assert_fits(
+        "SessionList",
+        &SessionList {
+            sessions: vec![session()],
+        },
+    );
+    // A live session and the last page leave the optional parts out.
+    let mut live = session();
+    live.outcome = SessionOutcome::Unfinished;
+    live.close_reason = None;
+    live.closed_at_s = None;
+    assert_fits("Session", &live);
+    let mut last_page = decision_page();
+    last_page.next_after_seq = None;
+    last_page.session = live;
+    assert_fits("DecisionPage", &last_page);
     // Optional parts left out are still valid.
     let mut d = decision();
     d.goal_candidate = None;
@@ -415,6 +462,21 @@ fn grpc_messages_round_trip() {
     assert_eq!(create_request_from_pb(create_request_to_pb(&c)), c);
     let p = problem();
     assert_eq!(problem_from_pb(problem_to_pb(&p)), p);
+    let page = decision_page();
+    assert_eq!(
+        decision_page_from_pb(decision_page_to_pb(&page)).expect("page"),
+        page
+    );
+    for outcome in [
+        SessionOutcome::Unfinished,
+        SessionOutcome::Found,
+        SessionOutcome::GaveUp,
+        SessionOutcome::Budget,
+    ] {
+        let mut s = session();
+        s.outcome = outcome;
+        assert_eq!(session_from_pb(session_to_pb(&s)).expect("session"), s);
+    }
     let mut bad = decision_to_pb(&d);
     bad.action = "fly".into();
     assert_eq!(

@@ -6,6 +6,7 @@
 
 mod decision;
 mod graph;
+mod history;
 mod request;
 mod session;
 
@@ -16,13 +17,14 @@ pub use decision::{
 pub use graph::{
     BBox3, EdgeKind, EdgeRange, GraphEdge, GraphNode, LabelCount, NodeKind, Provenance, SceneGraph,
 };
+pub use history::{DecisionPage, DecisionRecord};
 pub use request::{
     AgentRequest, CameraRequest, CreateSessionRequest, DetectionJson, FrameJson, ImageJson,
     MaskJson, OptionsRequest, PoseJson,
 };
 pub use session::{
     AgentSpec, CameraSpec, OptionsSpec, Problem, ReasoningStats, SessionInfo, SessionList,
-    SessionState,
+    SessionOutcome, SessionState,
 };
 
 /// Prefix of every problem `type`; the slug after it is stable across releases.

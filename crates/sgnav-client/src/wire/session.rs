@@ -54,6 +54,30 @@ impl SessionState {
     }
 }
 
+/// How a session's search ended, from its decisions: `unfinished` until a decision in
+/// mode `done`, then `found` (stopped at a goal object), `budget` (the step budget ran
+/// out) or `gave_up` (nothing left to explore or verify).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionOutcome {
+    #[default]
+    Unfinished,
+    Found,
+    GaveUp,
+    Budget,
+}
+
+impl SessionOutcome {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Unfinished => "unfinished",
+            Self::Found => "found",
+            Self::GaveUp => "gave_up",
+            Self::Budget => "budget",
+        }
+    }
+}
+
 /// Reasoner traffic of one session, for operators and the dashboard.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ReasoningStats {
@@ -104,9 +128,19 @@ pub struct SessionInfo {
     pub last_decision_at_s: Option<f64>,
     pub error: Option<String>,
     pub reasoning: ReasoningStats,
+    /// How the search ended (`unfinished` while it goes on).
+    #[serde(default)]
+    pub outcome: SessionOutcome,
+    /// Why the session closed (`deleted`, `idle`, `shutdown`, `dropped`); absent while open.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub close_reason: Option<String>,
+    /// When the session closed, Unix seconds; absent while open.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closed_at_s: Option<f64>,
 }
 
-/// `GET /v1/sessions`.
+/// `GET /v1/sessions`: live sessions by creation time; with `include_recent=true`,
+/// then the recently closed or failed sessions the service still keeps, newest first.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionList {
     pub sessions: Vec<SessionInfo>,

@@ -67,7 +67,7 @@ class CreateSessionRequest(_message.Message):
     def __init__(self, goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ...) -> None: ...
 
 class Session(_message.Message):
-    __slots__ = ("session_id", "goal", "camera", "agent", "options", "state", "step", "mode", "last_seq", "created_at_s", "last_decision_at_s", "error", "frames", "llm_calls", "reasoning_chains", "reasoning_cache_hits", "goal_label", "reasoning")
+    __slots__ = ("session_id", "goal", "camera", "agent", "options", "state", "step", "mode", "last_seq", "created_at_s", "last_decision_at_s", "error", "frames", "llm_calls", "reasoning_chains", "reasoning_cache_hits", "goal_label", "reasoning", "outcome", "close_reason", "closed_at_s")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     GOAL_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FIELD_NUMBER: _ClassVar[int]
@@ -86,6 +86,9 @@ class Session(_message.Message):
     REASONING_CACHE_HITS_FIELD_NUMBER: _ClassVar[int]
     GOAL_LABEL_FIELD_NUMBER: _ClassVar[int]
     REASONING_FIELD_NUMBER: _ClassVar[int]
+    OUTCOME_FIELD_NUMBER: _ClassVar[int]
+    CLOSE_REASON_FIELD_NUMBER: _ClassVar[int]
+    CLOSED_AT_S_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     goal: str
     camera: Camera
@@ -104,7 +107,10 @@ class Session(_message.Message):
     reasoning_cache_hits: int
     goal_label: str
     reasoning: ReasoningStats
-    def __init__(self, session_id: _Optional[str] = ..., goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ..., state: _Optional[str] = ..., step: _Optional[int] = ..., mode: _Optional[str] = ..., last_seq: _Optional[int] = ..., created_at_s: _Optional[float] = ..., last_decision_at_s: _Optional[float] = ..., error: _Optional[str] = ..., frames: _Optional[int] = ..., llm_calls: _Optional[int] = ..., reasoning_chains: _Optional[int] = ..., reasoning_cache_hits: _Optional[int] = ..., goal_label: _Optional[str] = ..., reasoning: _Optional[_Union[ReasoningStats, _Mapping]] = ...) -> None: ...
+    outcome: str
+    close_reason: str
+    closed_at_s: float
+    def __init__(self, session_id: _Optional[str] = ..., goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ..., state: _Optional[str] = ..., step: _Optional[int] = ..., mode: _Optional[str] = ..., last_seq: _Optional[int] = ..., created_at_s: _Optional[float] = ..., last_decision_at_s: _Optional[float] = ..., error: _Optional[str] = ..., frames: _Optional[int] = ..., llm_calls: _Optional[int] = ..., reasoning_chains: _Optional[int] = ..., reasoning_cache_hits: _Optional[int] = ..., goal_label: _Optional[str] = ..., reasoning: _Optional[_Union[ReasoningStats, _Mapping]] = ..., outcome: _Optional[str] = ..., close_reason: _Optional[str] = ..., closed_at_s: _Optional[float] = ...) -> None: ...
 
 class ReasoningStats(_message.Message):
     __slots__ = ("llm_calls", "llm_questions", "llm_answered", "llm_cache_hits", "llm_failed", "llm_fallbacks", "llm_stand_in_scores", "uncached_protocol_requests", "chains_run", "cache_hits", "cache_hit_rate")
@@ -139,8 +145,10 @@ class GetSessionRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ...) -> None: ...
 
 class ListSessionsRequest(_message.Message):
-    __slots__ = ()
-    def __init__(self) -> None: ...
+    __slots__ = ("include_recent",)
+    INCLUDE_RECENT_FIELD_NUMBER: _ClassVar[int]
+    include_recent: bool
+    def __init__(self, include_recent: _Optional[bool] = ...) -> None: ...
 
 class ListSessionsResponse(_message.Message):
     __slots__ = ("sessions",)
@@ -431,30 +439,72 @@ class SceneGraph(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., version: _Optional[int] = ..., nodes: _Optional[_Iterable[_Union[GraphNode, _Mapping]]] = ..., edges: _Optional[_Iterable[_Union[GraphEdge, _Mapping]]] = ...) -> None: ...
 
 class GetGraphRequest(_message.Message):
-    __slots__ = ("session_id",)
+    __slots__ = ("session_id", "version")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    VERSION_FIELD_NUMBER: _ClassVar[int]
     session_id: str
-    def __init__(self, session_id: _Optional[str] = ...) -> None: ...
+    version: int
+    def __init__(self, session_id: _Optional[str] = ..., version: _Optional[int] = ...) -> None: ...
+
+class ListDecisionsRequest(_message.Message):
+    __slots__ = ("session_id", "after_seq", "limit")
+    SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    AFTER_SEQ_FIELD_NUMBER: _ClassVar[int]
+    LIMIT_FIELD_NUMBER: _ClassVar[int]
+    session_id: str
+    after_seq: int
+    limit: int
+    def __init__(self, session_id: _Optional[str] = ..., after_seq: _Optional[int] = ..., limit: _Optional[int] = ...) -> None: ...
+
+class DecisionRecord(_message.Message):
+    __slots__ = ("decided_at_s", "graph_version", "decision", "position", "heading_rad")
+    DECIDED_AT_S_FIELD_NUMBER: _ClassVar[int]
+    GRAPH_VERSION_FIELD_NUMBER: _ClassVar[int]
+    DECISION_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    HEADING_RAD_FIELD_NUMBER: _ClassVar[int]
+    decided_at_s: float
+    graph_version: int
+    decision: Decision
+    position: _containers.RepeatedScalarFieldContainer[float]
+    heading_rad: float
+    def __init__(self, decided_at_s: _Optional[float] = ..., graph_version: _Optional[int] = ..., decision: _Optional[_Union[Decision, _Mapping]] = ..., position: _Optional[_Iterable[float]] = ..., heading_rad: _Optional[float] = ...) -> None: ...
+
+class ListDecisionsResponse(_message.Message):
+    __slots__ = ("session", "decisions", "next_after_seq", "dropped")
+    SESSION_FIELD_NUMBER: _ClassVar[int]
+    DECISIONS_FIELD_NUMBER: _ClassVar[int]
+    NEXT_AFTER_SEQ_FIELD_NUMBER: _ClassVar[int]
+    DROPPED_FIELD_NUMBER: _ClassVar[int]
+    session: Session
+    decisions: _containers.RepeatedCompositeFieldContainer[DecisionRecord]
+    next_after_seq: int
+    dropped: int
+    def __init__(self, session: _Optional[_Union[Session, _Mapping]] = ..., decisions: _Optional[_Iterable[_Union[DecisionRecord, _Mapping]]] = ..., next_after_seq: _Optional[int] = ..., dropped: _Optional[int] = ...) -> None: ...
 
 class GetMapRequest(_message.Message):
-    __slots__ = ("session_id",)
+    __slots__ = ("session_id", "step")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
     session_id: str
-    def __init__(self, session_id: _Optional[str] = ...) -> None: ...
+    step: int
+    def __init__(self, session_id: _Optional[str] = ..., step: _Optional[int] = ...) -> None: ...
 
 class MapImage(_message.Message):
-    __slots__ = ("content_type", "data", "origin_x_m", "origin_y_m", "cell_m")
+    __slots__ = ("content_type", "data", "origin_x_m", "origin_y_m", "cell_m", "step")
     CONTENT_TYPE_FIELD_NUMBER: _ClassVar[int]
     DATA_FIELD_NUMBER: _ClassVar[int]
     ORIGIN_X_M_FIELD_NUMBER: _ClassVar[int]
     ORIGIN_Y_M_FIELD_NUMBER: _ClassVar[int]
     CELL_M_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
     content_type: str
     data: bytes
     origin_x_m: float
     origin_y_m: float
     cell_m: float
-    def __init__(self, content_type: _Optional[str] = ..., data: _Optional[bytes] = ..., origin_x_m: _Optional[float] = ..., origin_y_m: _Optional[float] = ..., cell_m: _Optional[float] = ...) -> None: ...
+    step: int
+    def __init__(self, content_type: _Optional[str] = ..., data: _Optional[bytes] = ..., origin_x_m: _Optional[float] = ..., origin_y_m: _Optional[float] = ..., cell_m: _Optional[float] = ..., step: _Optional[int] = ...) -> None: ...
 
 class Problem(_message.Message):
     __slots__ = ("type", "title", "status", "detail", "field")

@@ -69,6 +69,11 @@ class NavigatorStub:
                 request_serializer=sgnav_dot_v1_dot_navigator__pb2.GetMapRequest.SerializeToString,
                 response_deserializer=sgnav_dot_v1_dot_navigator__pb2.MapImage.FromString,
                 _registered_method=True)
+        self.ListDecisions = channel.unary_unary(
+                '/sgnav.v1.Navigator/ListDecisions',
+                request_serializer=sgnav_dot_v1_dot_navigator__pb2.ListDecisionsRequest.SerializeToString,
+                response_deserializer=sgnav_dot_v1_dot_navigator__pb2.ListDecisionsResponse.FromString,
+                _registered_method=True)
         self.Navigate = channel.stream_stream(
                 '/sgnav.v1.Navigator/Navigate',
                 request_serializer=sgnav_dot_v1_dot_navigator__pb2.NavigateRequest.SerializeToString,
@@ -121,6 +126,14 @@ class NavigatorServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def ListDecisions(self, request, context):
+        """A session's decisions in seq order, one page at a time, for live sessions and for
+        recently closed or failed ones (HTTP `GET /v1/sessions/{id}/decisions`).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
     def Navigate(self, request_iterator, context):
         """Frames in, decisions out, in order. A frame that is rejected yields a response
         carrying a Problem instead of a Decision; the stream stays open.
@@ -166,6 +179,11 @@ def add_NavigatorServicer_to_server(servicer, server):
                     servicer.GetMap,
                     request_deserializer=sgnav_dot_v1_dot_navigator__pb2.GetMapRequest.FromString,
                     response_serializer=sgnav_dot_v1_dot_navigator__pb2.MapImage.SerializeToString,
+            ),
+            'ListDecisions': grpc.unary_unary_rpc_method_handler(
+                    servicer.ListDecisions,
+                    request_deserializer=sgnav_dot_v1_dot_navigator__pb2.ListDecisionsRequest.FromString,
+                    response_serializer=sgnav_dot_v1_dot_navigator__pb2.ListDecisionsResponse.SerializeToString,
             ),
             'Navigate': grpc.stream_stream_rpc_method_handler(
                     servicer.Navigate,
@@ -362,6 +380,33 @@ class Navigator:
             '/sgnav.v1.Navigator/GetMap',
             sgnav_dot_v1_dot_navigator__pb2.GetMapRequest.SerializeToString,
             sgnav_dot_v1_dot_navigator__pb2.MapImage.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def ListDecisions(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/sgnav.v1.Navigator/ListDecisions',
+            sgnav_dot_v1_dot_navigator__pb2.ListDecisionsRequest.SerializeToString,
+            sgnav_dot_v1_dot_navigator__pb2.ListDecisionsResponse.FromString,
             options,
             channel_credentials,
             insecure,
