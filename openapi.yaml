@@ -117,12 +117,12 @@ paths:
       operationId: getGraph
       summary: The session's scene graph, versioned; or the graph as it was at a version
       description: |
-        Without `version`: the live graph (or, for a recently closed session, its last kept
-        snapshot). With `version`: the newest kept snapshot whose version is at or before
-        it, so `version` may come back smaller than asked. Snapshots are kept per graph
-        version in a bounded ring (`history.graph_snapshots`); when it is full every other
-        older snapshot is dropped, so the kept ones span the whole session ever more coarsely.
-        404 (`snapshot-gone`) when no snapshot that old is kept.
+        Without `version`: the live graph (or, for a recently closed session, its last
+        version). With `version`: the graph exactly as it was at the newest version at or
+        before it (versions the graph skipped come back as the one before them). Every
+        version is kept as its changes from the one before, at most `history.graph_changes`
+        node and edge changes per session; past that the oldest versions go first, and
+        asking for one is a 404 (`snapshot-gone`).
       parameters:
         - name: version
           in: query

@@ -21,7 +21,7 @@
 mod common;
 
 use common::world::{Robot, Room};
-use common::{TestServer, camera, create_session, frame_json, hang_guard};
+use common::{TestServer, camera, create_session, frame_json, hang_guard, llm_stub, session_body};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -302,10 +302,36 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     let _ = std::fs::remove_dir_all(&shots);
     std::fs::create_dir_all(&shots).expect("screenshot dir");
 
-    let server = TestServer::start(|_| {}).await;
+    // LLM traffic for the fleet view's pool plots: a stub endpoint that answers every
+    // prompt with a schema-valid reply, asked by the second session.
+    let llm = llm_stub::start().await;
+    let llm_url = llm.base_url.clone();
+    let server = TestServer::start(move |cfg| {
+        cfg.llm.endpoints = vec![sgnav::llm::EndpointConfig {
+            name: Some("stub".into()),
+            base_url: llm_url,
+            model: "stub".into(),
+            api_key: None,
+            dialect: sgnav::llm::Dialect::JsonObject,
+            max_concurrent: 2,
+        }];
+    })
+    .await;
     let client = reqwest::Client::new();
     let id = create_session(&client, &server, "bed", "fbe").await;
-    let big = create_session(&client, &server, "lamp", "fbe").await;
+    let mut body = session_body("lamp", "sgnav");
+    body["options"]["reasoner"] = json!("llm");
+    let resp = client
+        .post(server.url("/v1/sessions"))
+        .json(&body)
+        .send()
+        .await
+        .expect("create the LLM session");
+    assert_eq!(resp.status(), 201, "create the LLM session");
+    let big = resp.json::<Value>().await.expect("session")["session_id"]
+        .as_str()
+        .expect("session_id")
+        .to_string();
     let drive_for = |session: &str| Drive {
         client: client.clone(),
         url: server.url(&format!("/v1/sessions/{session}/frames")),
@@ -367,6 +393,10 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
             "the fleet view plots the traffic of 20,000 frames"
         );
     }
+    assert!(
+        llm.answered() > 0,
+        "the LLM session asked the stub endpoint"
+    );
     script.send("DRIVEN").await;
 
     script.expect_line("DELETE").await;
@@ -394,6 +424,7 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
         "fleet-1280x800.png",
         "fleet-400x800.png",
         "graph-300-1280x800.png",
+        "graph-explained-1280x800.png",
         "session-closed-1280x800.png",
         "session-closed-400x800.png",
     ] {

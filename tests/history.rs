@@ -27,7 +27,6 @@ async fn get(client: &reqwest::Client, server: &TestServer, path: &str) -> (u16,
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn decisions_and_graph_versions_outlive_the_session() {
     let server = TestServer::start(|c| {
-        c.history.graph_snapshots = 8;
         c.history.map_snapshots = 4;
     })
     .await;

@@ -6,9 +6,10 @@
 //! [`HistoryStore`] is the seam a durable store can fill later; [`MemoryHistory`] is the
 //! in-memory one the service runs with today. Everything it holds is bounded:
 //! - decisions: a ring of `history.decisions` per session (oldest dropped, and counted);
-//! - graph snapshots: at most `history.graph_snapshots` per session; when full, every
-//!   other older snapshot is dropped (the first is always kept), so what is kept spans
-//!   the whole session ever more coarsely instead of only its end;
+//! - graph versions: every version is kept as the changes from the one before
+//!   ([`GraphLog`]), at most `history.graph_changes` node and edge changes per session;
+//!   beyond that the oldest are folded into the oldest version kept, so the earliest
+//!   versions stop being reachable first (asked for, they are `snapshot-gone`);
 //! - map snapshots (the occupancy PNG): at most `history.map_snapshots` per session, taken
 //!   every `k` steps; when full, every other one is dropped and `k` doubles, so they too
 //!   span the whole session (and a session renders only about `2 * map_snapshots` of them
@@ -16,6 +17,7 @@
 //! - closed sessions: at most `history.recent_sessions`, each for `history.recent_ttl_s`
 //!   seconds after it closed; the oldest go first.
 
+use super::graph_log::GraphLog;
 use dashmap::DashMap;
 use serde::{Deserialize, Serialize};
 use sgnav_client::wire::{Decision, DecisionRecord, SceneGraph, SessionInfo};
@@ -30,8 +32,9 @@ use std::time::{Duration, Instant};
 pub struct HistoryConfig {
     /// Decisions kept per session (a ring: the oldest are dropped).
     pub decisions: usize,
-    /// Scene-graph snapshots kept per session (at least 2).
-    pub graph_snapshots: usize,
+    /// Scene-graph node and edge changes kept per session (every version after the oldest
+    /// kept is rebuilt from them).
+    pub graph_changes: usize,
     /// Occupancy-map snapshots kept per session (0: none; otherwise at least 2).
     pub map_snapshots: usize,
     /// Closed or failed sessions kept readable at once.
@@ -44,7 +47,7 @@ impl Default for HistoryConfig {
     fn default() -> Self {
         Self {
             decisions: 2000,
-            graph_snapshots: 32,
+            graph_changes: 20_000,
             map_snapshots: 16,
             recent_sessions: 32,
             recent_ttl_s: 3600.0,
@@ -149,7 +152,7 @@ struct SessionLog {
     decisions: VecDeque<Kept>,
     dropped: u64,
     /// Ascending by version.
-    graphs: Vec<Arc<SceneGraph>>,
+    graphs: Option<GraphLog>,
     /// Ascending by step, taken every `map_every` steps.
     maps: Vec<MapSnapshot>,
     map_every: u64,
@@ -259,18 +262,10 @@ impl HistoryStore for MemoryHistory {
     fn record_graph(&self, id: &str, graph: Arc<SceneGraph>) {
         let Some(log) = self.log(id) else { return };
         let mut log = lock(&log);
-        if log
-            .graphs
-            .last()
-            .is_some_and(|g| g.version >= graph.version)
-        {
-            return;
+        match &mut log.graphs {
+            Some(graphs) => graphs.push(graph),
+            None => log.graphs = Some(GraphLog::new(graph, self.cfg.graph_changes)),
         }
-        let cap = self.cfg.graph_snapshots.max(2);
-        if log.graphs.len() >= cap {
-            thin(&mut log.graphs);
-        }
-        log.graphs.push(graph);
     }
 
     fn wants_map(&self, id: &str, step: u64) -> bool {
@@ -363,13 +358,14 @@ impl HistoryStore for MemoryHistory {
             .log(id)
             .ok_or_else(|| GraphLookupError::UnknownSession(id.to_string()))?;
         let log = lock(&log);
+        let graphs = log.graphs.as_ref();
         let found = match version {
-            None => log.graphs.last(),
-            Some(v) => log.graphs.iter().rev().find(|g| g.version <= v),
+            None => graphs.map(GraphLog::newest),
+            Some(v) => graphs.and_then(|g| g.at(v)),
         };
-        found.cloned().ok_or(GraphLookupError::VersionGone {
+        found.ok_or(GraphLookupError::VersionGone {
             asked: version.unwrap_or(0),
-            oldest: log.graphs.first().map(|g| g.version),
+            oldest: graphs.map(GraphLog::oldest_version),
         })
     }
 

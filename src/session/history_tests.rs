@@ -1,5 +1,5 @@
-//! Unit tests of the in-memory history: paging, the decision ring, snapshot thinning and
-//! the recent-sessions bounds.
+//! Unit tests of the in-memory history: paging, the decision ring, the graph-change cap,
+//! map snapshot thinning and the recent-sessions bounds.
 
 use super::*;
 use sgnav_client::wire::{
@@ -162,9 +162,9 @@ fn the_decision_ring_drops_the_oldest_and_counts_them() {
 }
 
 #[test]
-fn graph_snapshots_thin_out_but_keep_the_first_and_the_newest() {
+fn every_graph_version_is_kept_within_the_change_cap() {
     let h = store(HistoryConfig {
-        graph_snapshots: 4,
+        graph_changes: 4,
         ..HistoryConfig::default()
     });
     h.open("s");
@@ -174,21 +174,16 @@ fn graph_snapshots_thin_out_but_keep_the_first_and_the_newest() {
     // A version not newer than the last is ignored.
     h.record_graph("s", graph(9));
     assert_eq!(h.graph_at("s", None).expect("newest").version, 9);
-    assert_eq!(h.graph_at("s", Some(1)).expect("first").version, 1);
+    // Each unchanged version costs one change: the 4 newest changes are kept.
     let kept: Vec<u64> = (1..=9)
         .filter(|v| h.graph_at("s", Some(*v)).is_ok_and(|g| g.version == *v))
         .collect();
-    assert!(kept.len() <= 4, "{kept:?}");
-    assert_eq!(kept.first(), Some(&1));
-    assert_eq!(kept.last(), Some(&9));
-    // Between kept versions: the nearest older one.
-    let g = h.graph_at("s", Some(8)).expect("older");
-    assert!(g.version <= 8 && kept.contains(&g.version));
+    assert_eq!(kept, [5, 6, 7, 8, 9]);
     assert_eq!(
-        h.graph_at("s", Some(0)),
+        h.graph_at("s", Some(2)),
         Err(GraphLookupError::VersionGone {
-            asked: 0,
-            oldest: Some(1)
+            asked: 2,
+            oldest: Some(5)
         })
     );
     assert!(matches!(

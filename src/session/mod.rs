@@ -2,6 +2,7 @@
 
 mod actor;
 mod error;
+mod graph_log;
 pub mod history;
 mod registry;
 pub mod spec;

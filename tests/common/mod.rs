@@ -5,6 +5,7 @@
 
 #![allow(dead_code)]
 
+pub mod llm_stub;
 pub mod world;
 
 use base64::Engine;

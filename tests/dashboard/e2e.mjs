@@ -69,7 +69,6 @@ try {
     if (!u.startsWith(origin) && !u.startsWith('blob:') && !u.startsWith('data:')) pageErrors.push(`external request: ${u}`);
   });
   const fixture = bigGraph(bigId);
-  await page.route((url) => url.pathname === `/v1/sessions/${bigId}/graph`, (route) => route.fulfill({ json: fixture }));
 
   // 1. The sessions list: the session, the search and the filters.
   await page.goto(`${base}/`, { waitUntil: 'domcontentloaded' });
@@ -131,7 +130,18 @@ try {
   const at = await nodeScreenPosition(page, node.id);
   check(at, `node ${node.id} is drawn where a click reaches it`);
   await page.mouse.click(at.x, at.y);
-  await waitFor(page, `details of node ${node.id}`, (label) => document.querySelector('#node-details .node-label')?.textContent === label, node.label);
+  await waitFor(page, `details of node ${node.id}`, (label) => document.querySelector('#node-details .node-label')?.textContent === label, node.label, async () => JSON.stringify({
+    clickedAt: at,
+    details: await page.locator('#node-details').innerText(),
+    now: await page.evaluate((id) => {
+      const box = document.querySelector('#graph-canvas');
+      const n = box.sgnavCy.getElementById(id);
+      const r = box.getBoundingClientRect();
+      const p = n.renderedPosition();
+      const hit = document.elementFromPoint(r.left + p.x, r.top + p.y);
+      return { x: r.left + p.x, y: r.top + p.y, hit: hit?.tagName, zoom: box.sgnavCy.zoom(), scrollY: window.scrollY, version: document.querySelector('#graph-view').dataset.version };
+    }, node.id),
+  }));
   const details = await page.locator('#node-details').innerText();
   check(details.includes(node.kind) && details.includes(node.id), `#node-details names the kind and id: ${details}`);
   if (node.kind === 'object') {
@@ -160,13 +170,64 @@ try {
     const d = (s) => document.querySelector(s).dataset;
     return Number(d('#chart-frames').max) > 0 && Number(d('#chart-p50').points) > 0 && Number(d('#chart-p99').points) > 0 && Number(d('#chart-p50').max) > 0;
   }, null, async () => `frames ${await fed('#chart-frames')} points, p50 ${await fed('#chart-p50')}, legend "${await page.locator('#chart-frames .chart-legend').innerText()}"`);
+  // The LLM pool (the test's server asks a stub endpoint for BIG_SESSION_ID): latency
+  // plotted, the endpoint's breaker, and that session's share of the dispatches.
+  await waitFor(page, 'the LLM pool plotted', (big) => {
+    const d = (s) => document.querySelector(s).dataset;
+    return !document.querySelector('#llm-body').hidden && Number(d('#chart-llm-latency').points) > 0 && Number(d('#chart-llm-queue').points) > 0 && !!document.querySelector(`#llm-share li[data-session-id="${big}"]`);
+  }, bigId, async () => `llm body hidden ${await page.locator('#llm-body').getAttribute('hidden')}, latency ${await fed('#chart-llm-latency')} points, share "${await page.locator('#llm-share').innerText()}"`);
   await ask('PLOTTED', 'DRIVEN');
-  const llmShown = await page.locator('#llm-disabled').isVisible();
-  log(`fleet: frames ${await fed('#chart-frames')} points, p50 ${await fed('#chart-p50')} points, p99 ${await fed('#chart-p99')} points; LLM ${llmShown ? 'not configured (note shown)' : 'plotted'}`);
+  const endpoint = await page.locator('#llm-endpoints tbody tr[data-endpoint="stub"]').innerText();
+  check(/closed/.test(endpoint), `the stub endpoint's breaker is shown closed: ${endpoint}`);
+  const share = await page.locator(`#llm-share li[data-session-id="${bigId}"]`).innerText();
+  check(/100%/.test(share), `the only LLM session has all the dispatches: ${share}`);
+  log(`fleet: frames ${await fed('#chart-frames')} points, p50 ${await fed('#chart-p50')} points, p99 ${await fed('#chart-p99')} points; LLM latency ${await fed('#chart-llm-latency')} points, queue ${await fed('#chart-llm-queue')} points, endpoint "${endpoint.replace(/\s+/g, ' ')}", share "${share.replace(/\s+/g, ' ')}"`);
   await accessibility(page, 'the fleet view');
   await shots('fleet');
 
-  // 9. A 300-node, 2,000-edge graph stays legible and fast.
+  // 9. The LLM session's real graph at a step whose explanation names edges: its
+  // subgraph's nodes are marked and exactly its edges are shown by default.
+  {
+    const hist = await api(`/v1/sessions/${encodeURIComponent(bigId)}/decisions?limit=1000`);
+    const k = hist.decisions.findIndex((r) => (r.decision.explanation.subgraphs || []).some((sg) => (sg.edges || []).length > 0));
+    check(k >= 0, `a decision of the LLM session explains itself with subgraph edges (${hist.decisions.length} decisions)`);
+    const rec = hist.decisions[k];
+    const g = await api(`/v1/sessions/${encodeURIComponent(bigId)}/graph?version=${rec.graph_version}`);
+    // What the explanation names, as the page should mark it (subgraph labels and "a REL b").
+    const label = new Map(g.nodes.map((n) => [n.id, n.label]));
+    const nodes = new Set();
+    let edges = 0;
+    for (const sg of rec.decision.explanation.subgraphs) {
+      const names = new Set([sg.center, ...sg.nodes]);
+      for (const n of g.nodes) if (n.label === sg.center) nodes.add(n.id);
+      for (const e of g.edges) {
+        const [a, b] = [label.get(e.source), label.get(e.target)];
+        if (!names.has(a) || !names.has(b) || !sg.edges.includes(`${a} ${e.relation} ${b}`)) continue;
+        nodes.add(e.source);
+        nodes.add(e.target);
+        if (e.kind !== 'affiliation') edges += 1;
+      }
+    }
+    check(nodes.size > 0, `the explanation of step ${rec.decision.step} (${JSON.stringify(rec.decision.explanation.subgraphs)}) names nodes of its graph (version ${g.version} for ${rec.graph_version}: ${JSON.stringify(g.nodes.map((n) => [n.id, n.kind, n.label]))}, edges ${JSON.stringify(g.edges)})`);
+    await page.goto(`${base}/#/sessions/${encodeURIComponent(bigId)}`);
+    await waitFor(page, 'the LLM session\'s history on the timeline', (n) => Number(document.querySelector('#timeline').max) + 1 >= n, hist.decisions.length);
+    await page.locator('#timeline').fill(String(k));
+    const want = { step: String(rec.decision.step), version: String(g.version), nodes: String(nodes.size), edges: String(edges) };
+    await waitFor(page, `step ${rec.decision.step}'s explanation marked on its graph`, (w) => {
+      const v = document.querySelector('#graph-view').dataset;
+      return document.querySelector('#decision-body')?.dataset.step === w.step && v.version === w.version && v.explainedNodes === w.nodes && v.explanationEdges === w.edges && v.visibleEdges === w.edges;
+    }, want, async () => JSON.stringify({ want, page: await graphState(), step: await page.locator('#decision-body').getAttribute('data-step') }));
+    const marked = await page.evaluate(() => document.querySelector('#graph-canvas').sgnavCy.nodes('.explained').map((n) => n.id()).sort());
+    check(JSON.stringify(marked) === JSON.stringify([...nodes].sort()), `the explained nodes are marked: ${marked} vs ${[...nodes]}`);
+    await page.locator('#graph-canvas').scrollIntoViewIfNeeded();
+    await page.screenshot({ path: join(shotDir, 'graph-explained-1280x800.png') });
+    log(`LLM session: step ${rec.decision.step} explains with ${JSON.stringify(rec.decision.explanation.subgraphs.map((sg) => sg.edges))}: ${nodes.size} nodes marked, ${edges} edges shown of ${g.edges.length}`);
+  }
+
+  // 10. A 300-node, 2,000-edge graph stays legible and fast (a fixture answers this
+  // page's graph requests for the LLM session from here on).
+  await page.route((url) => url.pathname === `/v1/sessions/${bigId}/graph`, (route) => route.fulfill({ json: fixture }));
+  await page.goto(`${base}/#/`);
   await page.goto(`${base}/#/sessions/${encodeURIComponent(bigId)}`);
   await waitFor(page, 'the 300-node graph', (want) => document.querySelector('#graph-view').dataset.nodes === String(want), fixture.nodes.length, async () => JSON.stringify(await graphState()));
   let g = await graphState();
@@ -196,7 +257,7 @@ try {
   await page.locator('#graph-canvas').scrollIntoViewIfNeeded();
   await page.screenshot({ path: join(shotDir, 'graph-300-1280x800.png') });
 
-  // 10. Deleted while open: the closed banner, and the history stays scrubbable.
+  // 11. Deleted while open: the closed banner, and the history stays scrubbable.
   await page.goto(`${base}/#/sessions/${encodeURIComponent(sessionId)}`);
   await waitFor(page, 'the live stream again', () => document.querySelector('#conn')?.dataset.state === 'live');
   await ask('DELETE', 'DELETED', 60_000);
@@ -210,7 +271,7 @@ try {
   await checkClosedTimeline('after it closed');
   await shots('session-closed');
 
-  // 11. Opened afresh: a closed session is read from its history; listed as recent.
+  // 12. Opened afresh: a closed session is read from its history; listed as recent.
   await page.goto(`${base}/#/`);
   await page.reload();
   await waitFor(page, 'the closed session listed with its outcome', (sel) => document.querySelector(`${sel} td[data-label="Outcome"]`)?.textContent === 'found' && /closed/.test(document.querySelector(`${sel} td[data-label="State"]`)?.textContent || ''), row);

@@ -178,11 +178,14 @@ export async function frameTimes(page, frames = 90) {
 
 // Where on the page a graph node is drawn (cytoscape), for a real mouse click: the graph
 // is scrolled to the middle of the window and the node centred in it; null unless that
-// point is the graph's own canvas (not covered by the sticky header or off screen).
+// point is the graph's own canvas (not covered by the sticky header or off screen). After
+// scrolling it waits two frames: the scroll event, which tells cytoscape its container
+// moved, is dispatched in the next frame, and a click before it would miss.
 export async function nodeScreenPosition(page, nodeId) {
-  return page.evaluate((id) => {
+  return page.evaluate(async (id) => {
     const box = document.querySelector('#graph-canvas');
     box.scrollIntoView({ block: 'center', inline: 'nearest' });
+    await new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve)));
     const cy = box.sgnavCy;
     const n = cy.getElementById(id);
     if (!n.nonempty()) return null;

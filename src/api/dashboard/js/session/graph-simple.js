@@ -157,6 +157,9 @@ export function createSimpleRenderer(box, on) {
       }
       return shown;
     },
+    explained(ids) {
+      for (const g of root.querySelectorAll('.gnode')) g.classList.toggle('explained', ids.has(g.dataset.nodeId));
+    },
     matches(ids) {
       for (const g of root.querySelectorAll('.gnode')) {
         g.classList.toggle('match', !!ids && ids.has(g.dataset.nodeId));

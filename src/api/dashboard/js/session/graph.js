@@ -48,6 +48,7 @@ const CY_STYLE = [
   { selector: ':parent', style: { 'text-valign': 'top', 'text-halign': 'center', 'font-weight': 'bold', 'font-size': 13, 'min-zoomed-font-size': 6, 'background-opacity': 0.55, padding: 12, shape: 'round-rectangle' } },
   { selector: 'node.kind-room', style: { 'background-color': KIND_COLOUR.room, 'border-color': '#334155', 'border-width': 2 } },
   { selector: 'node.kind-group', style: { 'background-color': KIND_COLOUR.group, 'border-color': '#1d4ed8', 'border-style': 'dashed' } },
+  { selector: 'node.explained', style: { 'border-width': 3, 'border-color': '#7c3aed', 'border-style': 'solid' } },
   { selector: 'node.faded', style: { opacity: 0.25 } },
   { selector: 'node.match', style: { 'border-width': 3, 'border-color': '#c2410c', 'background-color': '#fed7aa' } },
   { selector: 'node.picked', style: { 'border-width': 4, 'border-color': '#dc2626', 'underlay-color': '#dc2626', 'underlay-opacity': 0.25, 'underlay-padding': 6 } },
@@ -104,7 +105,9 @@ function createCyRenderer(box, on) {
       const kept = cy.nodes().filter((n) => n.isChildless() && old.has(n.id())).length;
       const leaves = cy.nodes().filter((n) => n.isChildless()).length;
       const incremental = leaves > 0 && kept / leaves > 0.8;
-      cy.layout({ name: 'fcose', quality: 'default', randomize: !incremental, animate: false, fit: true, padding: 16, nodeDimensionsIncludeLabels: true, packComponents: true, nodeRepulsion: 6000, idealEdgeLength: 60, numIter: incremental ? 800 : 2500 }).run();
+      // Laid out by the nesting alone: relation edges are hidden by default, and letting
+      // a few thousand of them pull the boxes together would make the rooms overlap.
+      cy.nodes().layout({ name: 'fcose', quality: 'default', randomize: !incremental, animate: false, fit: true, padding: 16, nodeDimensionsIncludeLabels: true, packComponents: true, nodeRepulsion: 6000, idealEdgeLength: 60, numIter: incremental ? 800 : 2500 }).run();
       // A small graph fitted to the box would be drawn huge: cap the zoom at readable.
       if (cy.zoom() > MAX_FIT_ZOOM) {
         cy.zoom(MAX_FIT_ZOOM);
@@ -123,6 +126,11 @@ function createCyRenderer(box, on) {
         });
       });
       return shown;
+    },
+    explained(ids) {
+      cy.batch(() => {
+        cy.nodes().forEach((n) => n.toggleClass('explained', ids.has(n.id())));
+      });
     },
     matches(ids) {
       cy.batch(() => {
@@ -187,27 +195,32 @@ export function createGraph(ctx) {
     while (cache.size > CACHE_VERSIONS) cache.delete(cache.keys().next().value);
   }
 
-  // Edge indices of the current step's explanation: edges among each subgraph's centre
-  // and its neighbours whose "a REL b" sentence the explanation names.
-  function explanationEdges(graph) {
-    const out = new Set();
+  // What the current step's explanation names: each subgraph gives its centre and nodes
+  // (labels, as the prompts saw them) and its edges as "a REL b" sentences. Returns the
+  // indices of the graph's edges those sentences name and the ids of their nodes and of
+  // the centres' nodes.
+  function explanation(graph) {
+    const edgesOut = new Set();
+    const nodesOut = new Set();
     const subs = ctx.current()?.decision?.explanation?.subgraphs;
-    if (!Array.isArray(subs) || !graph) return out;
-    const edges = graph.edges || [];
-    const label = new Map((graph.nodes || []).map((n) => [n.id, n.label]));
+    if (!Array.isArray(subs) || !graph) return { edges: edgesOut, nodes: nodesOut };
+    const nodes = graph.nodes || [];
+    const label = new Map(nodes.map((n) => [n.id, n.label]));
     for (const sg of subs) {
-      const members = new Set([sg.center]);
-      for (const e of edges) {
-        if (e.source === sg.center) members.add(e.target);
-        if (e.target === sg.center) members.add(e.source);
-      }
-      const sentences = new Set(sg.edges || []);
-      edges.forEach((e, i) => {
-        if (e.kind === 'affiliation' || !members.has(e.source) || !members.has(e.target)) return;
-        if (sentences.size === 0 || sentences.has(`${label.get(e.source)} ${e.relation} ${label.get(e.target)}`)) out.add(i);
+      const names = new Set([sg.center, ...(Array.isArray(sg.nodes) ? sg.nodes : [])]);
+      const sentences = new Set(Array.isArray(sg.edges) ? sg.edges : []);
+      for (const n of nodes) if (n.label === sg.center || n.id === sg.center) nodesOut.add(n.id);
+      (graph.edges || []).forEach((e, i) => {
+        const a = label.get(e?.source);
+        const b = label.get(e?.target);
+        if (!names.has(a) || !names.has(b) || !sentences.has(`${a} ${e.relation} ${b}`)) return;
+        nodesOut.add(e.source);
+        nodesOut.add(e.target);
+        // Affiliation edges are drawn as nesting: their nodes are marked instead.
+        if (e.kind !== 'affiliation') edgesOut.add(i);
       });
     }
-    return out;
+    return { edges: edgesOut, nodes: nodesOut };
   }
 
   function buildRelationToggles(graph) {
@@ -236,7 +249,9 @@ export function createGraph(ctx) {
 
   function applyEdges() {
     if (!shown) return;
-    const explained = explanationEdges(shown);
+    const { edges: explained, nodes: explainedNodes } = explanation(shown);
+    renderer.explained?.(explainedNodes);
+    view.dataset.explainedNodes = String(explainedNodes.size);
     const edges = shown.edges || [];
     const visible = (i) => {
       const e = edges[i];
