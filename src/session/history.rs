@@ -12,8 +12,8 @@
 //!   versions stop being reachable first (asked for, they are `snapshot-gone`);
 //! - map snapshots (the occupancy PNG): at most `history.map_snapshots` per session, taken
 //!   every `k` steps; when full, every other one is dropped and `k` doubles, so they too
-//!   span the whole session (and a session renders only about `2 * map_snapshots` of them
-//!   however long it runs);
+//!   span the whole session (and a session of n steps renders only about
+//!   `map_snapshots * (1 + log2(n / map_snapshots) / 2)` of them: 56 for 500 steps at 16);
 //! - closed sessions: at most `history.recent_sessions`, each for `history.recent_ttl_s`
 //!   seconds after it closed; the oldest go first.
 

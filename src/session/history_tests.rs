@@ -270,7 +270,8 @@ fn map_snapshots_stay_bounded_and_span_the_session() {
     }
     // Every step at first, then ever further apart: few renders for a long session.
     assert_eq!(rendered[..4], [1, 2, 3, 4]);
-    assert!(rendered.len() <= 12, "{rendered:?}");
+    // About cap * (1 + log2(steps / cap) / 2): 4 * (1 + log2(25) / 2) ≈ 13.
+    assert!(rendered.len() <= 16, "{rendered:?}");
     let kept: Vec<u64> = (1..=100)
         .filter_map(|s| h.map_at("s", s).map(|m| m.step))
         .collect::<std::collections::BTreeSet<_>>()

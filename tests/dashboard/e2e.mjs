@@ -10,7 +10,7 @@
 // graph answers are replaced in this browser by a 300-node, 2,000-edge fixture (lib.mjs
 // bigGraph) for the legibility and frame-time checks; everything else is the real server.
 
-import { rmSync } from 'node:fs';
+import { readFileSync, rmSync } from 'node:fs';
 import { join } from 'node:path';
 import { CheckFailed, accessibility, ask, bigGraph, check, closeInput, frameTimes, launch, log, nodeScreenPosition, waitFor } from './lib.mjs';
 
@@ -280,6 +280,25 @@ try {
   await waitFor(page, `its ${last.step} decisions`, (n) => Number(document.querySelector('#timeline').max) + 1 === n, last.step);
   await checkClosedTimeline('opened closed');
   await accessibility(page, 'a closed session');
+
+  // 13. A build without the npm libraries (no npm on the build machine) serves
+  // js/vendor-absent.js as libs.js: the page draws the graph and the plots itself.
+  const absent = readFileSync(new URL('../../src/api/dashboard/js/vendor-absent.js', import.meta.url), 'utf8');
+  await page.route((url) => url.pathname === '/assets/vendor/libs.js', (route) => route.fulfill({ body: absent, contentType: 'text/javascript; charset=utf-8' }));
+  await page.goto(`${base}/#/sessions/${encodeURIComponent(bigId)}`);
+  await page.reload();
+  await waitFor(page, 'the fallback drawing of the 300-node graph', (n) => {
+    const v = document.querySelector('#graph-view').dataset;
+    return v.renderer === 'svg' && v.nodes === String(n) && document.querySelectorAll('#graph-canvas .gnode').length === n;
+  }, fixture.nodes.length, async () => JSON.stringify(await graphState()));
+  check(await page.locator('#graph-library').isVisible(), 'the page says the libraries are not bundled');
+  await page.locator('#graph-search').fill('lamp');
+  await waitFor(page, 'the search in the fallback drawing', (n) => document.querySelector('#graph-view').dataset.matches === String(n), fixture.nodes.filter((n) => n.label.includes('lamp')).length);
+  await page.locator('#graph-all-relations').click();
+  await waitFor(page, 'every relation shown in the fallback drawing', (n) => document.querySelector('#graph-view').dataset.visibleEdges === String(n), fixture.edges.filter((e) => e.kind !== 'affiliation').length);
+  await page.locator('.tabs a[data-view="fleet"]').click();
+  await waitFor(page, 'the fallback plots fed', () => document.querySelector('#chart-frames svg') && Number(document.querySelector('#chart-frames').dataset.points || 0) > 0);
+  log('without the bundled libraries: the SVG graph drawing (300 nodes, search, toggles) and SVG plots work');
 
   check(pageErrors.length === 0, `errors in the page:\n  ${pageErrors.join('\n  ')}`);
   console.log('PASS');
