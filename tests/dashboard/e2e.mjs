@@ -174,11 +174,13 @@ try {
   // plotted, the endpoint's breaker, and that session's share of the dispatches.
   await waitFor(page, 'the LLM pool plotted', (big) => {
     const d = (s) => document.querySelector(s).dataset;
-    return !document.querySelector('#llm-body').hidden && Number(d('#chart-llm-latency').points) > 0 && Number(d('#chart-llm-queue').points) > 0 && !!document.querySelector(`#llm-share li[data-session-id="${big}"]`);
+    return !document.querySelector('#llm-body').hidden && Number(d('#chart-llm-latency').points) > 0 && Number(d('#chart-llm-queue').points) > 0 && Number(d('#chart-llm-breaker').points) > 0 && !!document.querySelector(`#llm-share li[data-session-id="${big}"]`);
   }, bigId, async () => `llm body hidden ${await page.locator('#llm-body').getAttribute('hidden')}, latency ${await fed('#chart-llm-latency')} points, share "${await page.locator('#llm-share').innerText()}"`);
   await ask('PLOTTED', 'DRIVEN');
   const endpoint = await page.locator('#llm-endpoints tbody tr[data-endpoint="stub"]').innerText();
   check(/closed/.test(endpoint), `the stub endpoint's breaker is shown closed: ${endpoint}`);
+  const breakerLegend = await page.locator('#chart-llm-breaker .chart-legend').innerText();
+  check(breakerLegend.trim() === 'stub: closed', `the breaker plot's legend: ${breakerLegend}`);
   const share = await page.locator(`#llm-share li[data-session-id="${bigId}"]`).innerText();
   check(/100%/.test(share), `the only LLM session has all the dispatches: ${share}`);
   log(`fleet: frames ${await fed('#chart-frames')} points, p50 ${await fed('#chart-p50')} points, p99 ${await fed('#chart-p99')} points; LLM latency ${await fed('#chart-llm-latency')} points, queue ${await fed('#chart-llm-queue')} points, endpoint "${endpoint.replace(/\s+/g, ' ')}", share "${share.replace(/\s+/g, ' ')}"`);

@@ -12,7 +12,9 @@ const COLOURS = ['#2563eb', '#dc2626', '#16a34a', '#9333ea', '#ea580c', '#0891b2
 export const chartsLibrary = libs.available ? 'uplot' : 'svg';
 
 // A chart in `box` (emptied) titled by the box's card; `unit` labels the y axis.
-export function createChart(box, { unit, series }) {
+// `format(v)` writes a legend value (default: the number and the unit); `yMax` fixes the
+// y axis to [0, yMax] (default: fitted to the data).
+export function createChart(box, { unit, series, format, yMax }) {
   clear(box);
   box.classList.add('chart');
   const plot = el('div', { class: 'chart-plot' });
@@ -30,7 +32,8 @@ export function createChart(box, { unit, series }) {
       const last = ys[i][ys[i].length - 1];
       const sw = el('i', { class: 'sw' });
       sw.style.background = COLOURS[i % COLOURS.length];
-      legend.append(el('li', {}, sw, `${n}: ${isNum(last) ? `${last.toFixed(last >= 100 ? 0 : 2)} ${unit}` : '—'}`));
+      const text = !isNum(last) ? '—' : format ? format(last) : `${last.toFixed(last >= 100 ? 0 : 2)} ${unit}`;
+      legend.append(el('li', {}, sw, `${n}: ${text}`));
     });
   }
 
@@ -42,7 +45,7 @@ export function createChart(box, { unit, series }) {
         width,
         height: 160,
         legend: { show: false },
-        scales: { x: { time: true } },
+        scales: { x: { time: true }, y: isNum(yMax) ? { range: [0, yMax] } : {} },
         axes: [{ stroke: '#475569' }, { stroke: '#475569', label: unit, size: 56 }],
         series: [{}, ...names.map((n, i) => ({ label: n, stroke: COLOURS[i % COLOURS.length], width: 2, spanGaps: false }))],
       },
@@ -56,7 +59,7 @@ export function createChart(box, { unit, series }) {
     const w = Math.max(200, plot.clientWidth || 320);
     const h = 160;
     const all = ys.flat().filter(isNum);
-    const hi = all.length ? Math.max(...all, 1e-9) : 1;
+    const hi = isNum(yMax) ? yMax : all.length ? Math.max(...all, 1e-9) : 1;
     const x0 = xs[0] ?? 0;
     const x1 = xs[xs.length - 1] ?? 1;
     const sx = (x) => (x1 > x0 ? ((x - x0) / (x1 - x0)) * (w - 50) + 45 : 45);

@@ -12,6 +12,9 @@ const POLL_MS = 1000;
 const WINDOW = 5;
 const STAGES = ['decode', 'map', 'reason', 'plan', 'total'];
 const BREAKER_TEXT = { closed: 'closed', half_open: 'half-open', open: 'open' };
+// Plotted breaker states: 0 closed, 1 half-open, 2 open.
+const BREAKER_LEVEL = { closed: 0, half_open: 1, open: 2 };
+const BREAKER_NAMES = ['closed', 'half-open', 'open'];
 
 export function fleetView() {
   showView('fleet');
@@ -31,6 +34,7 @@ export function fleetView() {
     queue: createChart($('#chart-llm-queue'), { unit: 'questions', series: ['decision path', 'edges'] }),
     llmLatency: createChart($('#chart-llm-latency'), { unit: 'ms', series: ['p50', 'p99'] }),
     cache: createChart($('#chart-llm-cache'), { unit: '%', series: ['question cache', 'prompt cache'] }),
+    breaker: createChart($('#chart-llm-breaker'), { unit: 'state', series: [], yMax: 2, format: (v) => BREAKER_NAMES[Math.round(v)] ?? String(v) }),
   };
 
   function fleetSample(now, samples) {
@@ -74,6 +78,9 @@ export function fleetView() {
       return lookups > 0 ? (100 * hits) / lookups : null;
     };
     charts.cache.push(now, [rate('category'), rate('exact')]);
+    const endpoints = (status.endpoints || []).filter((e) => e && typeof e.name === 'string');
+    charts.breaker.setSeries(endpoints.map((e) => e.name));
+    charts.breaker.push(now, endpoints.map((e) => BREAKER_LEVEL[e.breaker || 'closed'] ?? null));
 
     const tbody = $('#llm-endpoints tbody');
     clear(tbody);
