@@ -47,7 +47,7 @@ impl Default for HistoryConfig {
     fn default() -> Self {
         Self {
             decisions: 2000,
-            graph_changes: 20_000,
+            graph_changes: 10_000,
             map_snapshots: 16,
             recent_sessions: 32,
             recent_ttl_s: 3600.0,

@@ -223,6 +223,7 @@ try {
     check(JSON.stringify(marked) === JSON.stringify([...nodes].sort()), `the explained nodes are marked: ${marked} vs ${[...nodes]}`);
     await page.locator('#graph-canvas').scrollIntoViewIfNeeded();
     await page.screenshot({ path: join(shotDir, 'graph-explained-1280x800.png') });
+    log(`LLM session: ${hist.decisions.length} decision records kept, ${Math.round(JSON.stringify(hist.decisions).length / hist.decisions.length)} bytes each as JSON on average`);
     log(`LLM session: step ${rec.decision.step} explains with ${JSON.stringify(rec.decision.explanation.subgraphs.map((sg) => sg.edges))}: ${nodes.size} nodes marked, ${edges} edges shown of ${g.edges.length}`);
   }
 
@@ -316,6 +317,7 @@ try {
     const mapResp = await fetch(`${base}/v1/sessions/${encodeURIComponent(sessionId)}/map.png?step=${rec.decision.step}`);
     check(mapResp.ok, `GET map.png?step=${rec.decision.step}: ${mapResp.status}`);
     const mapStep = mapResp.headers.get('x-sgnav-map-step');
+    const mapBytes = (await mapResp.arrayBuffer()).byteLength;
     check(Number(mapStep) <= rec.decision.step && Number(mapStep) >= 1, `the map snapshot for step ${rec.decision.step} is of step ${mapStep}`);
     await page.locator('#timeline').fill(String(k));
     await waitFor(page, `step ${rec.decision.step} shown (${when})`, (want) => {
@@ -331,7 +333,7 @@ try {
     check(await page.locator('#map-image').evaluate((img) => img.complete && img.naturalWidth > 0), 'the map image is there');
     const summary = await page.locator('#explanation-summary').innerText();
     check(summary === rec.decision.explanation.summary, `the explanation of that step: "${summary}"`);
-    log(`closed timeline (${when}): step ${rec.decision.step}, graph version ${old.version} (${nodes} nodes), map of step ${mapStep}, ${traj} trajectory points`);
+    log(`closed timeline (${when}): step ${rec.decision.step}, graph version ${old.version} (${nodes} nodes), map of step ${mapStep} (${mapBytes} bytes), ${traj} trajectory points`);
   }
 } catch (e) {
   failed = true;
