@@ -121,6 +121,9 @@ pub trait HistoryStore: Send + Sync {
     fn map_at(&self, id: &str, step: u64) -> Option<MapSnapshot>;
     /// The session ended: keeps its final state and map for the recent-sessions window.
     fn close(&self, id: &str, info: SessionInfo, map: Option<MapImage>);
+    /// The session is being closed (deleted): until its actor calls [`Self::close`], it is
+    /// readable as closed with `info` (no map). Does nothing once it is closed.
+    fn closing(&self, id: &str, info: SessionInfo);
     /// Decisions with `seq > after_seq` (all kept when `None`), at most `limit` of them.
     fn decisions(&self, id: &str, after_seq: Option<u64>, limit: usize) -> Option<Page>;
     /// The newest snapshot at or before `version`, or the newest of all for `None`.
@@ -306,11 +309,24 @@ impl HistoryStore for MemoryHistory {
 
     fn close(&self, id: &str, info: SessionInfo, map: Option<MapImage>) {
         if let Some(log) = self.log(id) {
-            lock(&log).closed = Some(Closed {
-                info,
-                map,
-                at: Instant::now(),
-            });
+            let mut log = lock(&log);
+            // Closed when `closing` said so, if it did: the order of closing stays put.
+            let at = log.closed.as_ref().map_or_else(Instant::now, |c| c.at);
+            log.closed = Some(Closed { info, map, at });
+        }
+        self.prune();
+    }
+
+    fn closing(&self, id: &str, info: SessionInfo) {
+        if let Some(log) = self.log(id) {
+            let mut log = lock(&log);
+            if log.closed.is_none() {
+                log.closed = Some(Closed {
+                    info,
+                    map: None,
+                    at: Instant::now(),
+                });
+            }
         }
         self.prune();
     }

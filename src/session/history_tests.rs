@@ -301,3 +301,22 @@ fn no_map_snapshots_when_disabled() {
     h.record_map("s", 1, map(1));
     assert!(h.map_at("s", 1).is_none());
 }
+
+#[test]
+fn a_closing_session_reads_as_closed_until_its_final_state_arrives() {
+    let h = store(HistoryConfig::default());
+    h.open("s");
+    let mut early = info("s");
+    early.step = 1;
+    h.closing("s", early.clone());
+    assert_eq!(h.closed_info("s"), Some(early));
+    assert!(h.closed_map("s").is_none());
+    h.close("s", info("s"), Some(map(3)));
+    assert_eq!(h.closed_info("s").map(|i| i.step), Some(3));
+    // A late `closing` does not undo the final state.
+    let mut late = info("s");
+    late.step = 9;
+    h.closing("s", late);
+    assert_eq!(h.closed_info("s").map(|i| i.step), Some(3));
+    assert!(h.closed_map("s").is_some());
+}

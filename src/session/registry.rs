@@ -367,6 +367,15 @@ impl Registry {
             .sessions
             .remove(id)
             .ok_or_else(|| SessionError::NotFound(id.to_string()))?;
+        // Readable as closed from now on, before its actor has wound down and recorded
+        // its final state and map.
+        let mut info = handle.info();
+        if info.state != SessionState::Failed {
+            info.state = SessionState::Closed;
+        }
+        info.close_reason = Some("deleted".to_string());
+        info.closed_at_s = Some(unix_now_s());
+        self.history.closing(id, info);
         handle.cancel.cancel();
         Ok(())
     }
