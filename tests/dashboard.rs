@@ -8,12 +8,15 @@
 //! page is live, the test drives the rest of the run and answers `LAST {summary, step,
 //! seq}`; the script checks the page, the node details, the timeline and the
 //! accessibility scan, opens the fleet view and says `FLEET`; the test drives a second
-//! session until the script says `PLOTTED` (the page has plotted that traffic), answers
-//! `DRIVEN`; the script checks the 300-node graph (a browser-side fixture for the second
-//! session's graph) and its frame time, then says `DELETE`; the test deletes the first
-//! session and answers `DELETED`, and the script checks the closed banner, scrubs the closed
-//! session's timeline and reopens it from its history. Screenshots (1280 and 400 px wide)
-//! land in `target/dashboard-screenshots/`.
+//! session (sgnav, reasoning with the LLM: the server's one endpoint is the schema stub of
+//! `common::llm_stub`) until the script says `PLOTTED` (the page has plotted that traffic,
+//! the LLM pool's included), answers `DRIVEN`; the script checks an explanation marked on
+//! that session's real graph, then the 300-node graph (a browser-side fixture for its
+//! graph) and its frame time, then says `DELETE`; the test deletes the first session and
+//! answers `DELETED`, and the script checks the closed banner, scrubs the closed session's
+//! timeline (map, trajectory and graph of an earlier step), reopens it from its history,
+//! and finally checks the fallback drawing used when the libraries are not bundled.
+//! Screenshots (1280 and 400 px wide) land in `target/dashboard-screenshots/`.
 
 // Test code: a failure should be loud, so unwrap, expect and panic are fine here.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

@@ -6,9 +6,13 @@
 //   READY      -> (the test drives SESSION_ID to the end) LAST {summary, step, seq}
 //   FLEET      -> (the test drives BIG_SESSION_ID until) PLOTTED -> DRIVEN
 //   DELETE     -> (the test deletes SESSION_ID) DELETED
-// then PASS. Exits non-zero with a message on the first failed check. BIG_SESSION_ID's
-// graph answers are replaced in this browser by a 300-node, 2,000-edge fixture (lib.mjs
-// bigGraph) for the legibility and frame-time checks; everything else is the real server.
+// then PASS. Exits non-zero with a message on the first failed check. BIG_SESSION_ID is
+// an sgnav session reasoning with the LLM (the test's server asks a stub endpoint), so the
+// fleet view has LLM traffic to plot and its real graph has explanations to mark; from
+// step 10 on its graph answers are replaced in this browser by a 300-node, 2,000-edge
+// fixture (lib.mjs bigGraph) for the legibility and frame-time checks, and step 13 serves
+// js/vendor-absent.js as the library bundle to check the page's own fallback drawing.
+// Everything else is the real server.
 
 import { readFileSync, rmSync } from 'node:fs';
 import { join } from 'node:path';
