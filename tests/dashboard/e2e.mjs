@@ -273,7 +273,8 @@ try {
     return b && !b.hidden && b.getBoundingClientRect().height > 0;
   });
   const banner = await page.locator('#closed-banner').innerText();
-  check(/session closed/i.test(banner) && /deleted/i.test(banner), `banner text: ${banner}`);
+  await waitFor(page, 'the banner saying why it closed', () => document.querySelector('#closed-reason').textContent === 'It was deleted.', null, async () => `banner: ${await page.locator('#closed-banner').innerText()}`);
+  check(/session closed/i.test(banner), `banner text: ${banner}`);
   check(!(await page.locator('#notice').isVisible()), `no error notice next to the banner: ${await page.locator('#notice').innerText()}`);
   await checkClosedTimeline('after it closed');
   await shots('session-closed');
@@ -283,7 +284,7 @@ try {
   await page.reload();
   await waitFor(page, 'the closed session listed with its outcome', (sel) => document.querySelector(`${sel} td[data-label="Outcome"]`)?.textContent === 'found' && /closed/.test(document.querySelector(`${sel} td[data-label="State"]`)?.textContent || ''), row);
   await page.locator(`${row} a.session-link`).click();
-  await waitFor(page, 'the closed session page', () => !document.querySelector('#closed-banner').hidden);
+  await waitFor(page, 'the closed session page, saying why it closed', () => !document.querySelector('#closed-banner').hidden && document.querySelector('#closed-reason').textContent === 'It was deleted.');
   await waitFor(page, `its ${last.step} decisions`, (n) => Number(document.querySelector('#timeline').max) + 1 === n, last.step);
   await checkClosedTimeline('opened closed');
   await accessibility(page, 'a closed session');

@@ -127,7 +127,10 @@ export function sessionView(id) {
     if (st.info && st.info.state === 'active') st.info.state = 'closed';
     renderHeader();
     setConn('closed');
-    $('#closed-reason').textContent = CLOSE_REASONS[reason] || reason || 'The server no longer has this session live (deleted, idle or failed).';
+    const sayReason = (r) => {
+      $('#closed-reason').textContent = CLOSE_REASONS[r] || r || 'The server no longer has this session live (deleted, idle or failed).';
+    };
+    sayReason(reason);
     $('#closed-banner').hidden = false;
     $('#session-view').classList.add('is-closed');
     // What the service kept of it: the rest of the history, the final map and graph.
@@ -136,6 +139,8 @@ export function sessionView(id) {
         const page = await getDecisions(id, null, 1);
         if (!ctx.shown()) return;
         applyInfo(page.session);
+        // The history knows why it closed even when this page only saw it disappear.
+        if (page.session?.close_reason) sayReason(page.session.close_reason);
         await timeline.loadHistory();
         await map.loadOnce();
         await graph.loadLatest();
