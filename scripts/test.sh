@@ -41,4 +41,4 @@ bash scripts/install_llm.sh >/dev/null
 # The Python client (clients/python) against the debug server binary.
 bash scripts/test_python.sh
 
-cargo test --locked --all-targets
+cargo test --locked --workspace --all-targets
