@@ -409,7 +409,11 @@ impl GoalTracker {
         // Re-perception keeps looking longer (its evidence needs several views), but not
         // forever: a candidate that stops showing up while the agent stands by it is given
         // up whatever the policy.
-        let verify_steps = if sgnav { 2 * VERIFY_STEPS } else { VERIFY_STEPS };
+        let verify_steps = if sgnav {
+            2 * VERIFY_STEPS
+        } else {
+            VERIFY_STEPS
+        };
         let State::Pursuing {
             approach,
             waited_close,
