@@ -6,8 +6,8 @@
 //!
 //! with D_ij from subgraph j's centre to frontier i's centroid (the paper's form), d_i the
 //! agent's path distance to the frontier and T(d) = 2 · (1 − (clip(d, 0, 11.6) − 1.6) / 10)
-//! the travel term of the authors' released code. P_fro is normalised over the frontiers
-//! in play so that the two terms are on one scale whatever the graph's size; the weight w
+//! the travel term of the authors' released code. P_fro is normalised over every reachable
+//! frontier so that the two terms are on one scale whatever the graph's size; the weight w
 //! is `navigation.frontier_travel_weight` (0.5 by default; 0 gives the paper's pure
 //! P_fro ranking). Frontiers nearer than the minimum distance are used only when nothing
 //! else is left, and a chosen frontier is kept while it still exists and is not reached,
@@ -93,11 +93,27 @@ impl FrontierSelector {
     /// The score a frontier is ranked by among `pool`: the utility U for the scene-graph
     /// policies, 1 / distance otherwise.
     pub fn score(&self, scores: &[SubgraphScore], pool: &[Candidate], c: &Candidate) -> f64 {
-        if self.uses_scores(scores) {
-            let max = max_p_fro(scores, pool.iter());
-            f64::from(self.utility(scores, max, c))
-        } else {
-            1.0 / f64::from(c.distance_m.max(0.05))
+        let max = self
+            .uses_scores(scores)
+            .then(|| max_p_fro(scores, pool.iter()));
+        self.score_with(scores, max, c)
+    }
+
+    /// [`FrontierSelector::score`] for every frontier of `pool`, in order, normalising once.
+    pub fn scores(&self, scores: &[SubgraphScore], pool: &[Candidate]) -> Vec<f64> {
+        let max = self
+            .uses_scores(scores)
+            .then(|| max_p_fro(scores, pool.iter()));
+        pool.iter()
+            .map(|c| self.score_with(scores, max, c))
+            .collect()
+    }
+
+    /// The score given the pool's largest P_fro (`None` when the graph is not used).
+    fn score_with(&self, scores: &[SubgraphScore], max_p_fro: Option<f32>, c: &Candidate) -> f64 {
+        match max_p_fro {
+            Some(max) => f64::from(self.utility(scores, max, c)),
+            None => 1.0 / f64::from(c.distance_m.max(0.05)),
         }
     }
 
@@ -149,7 +165,8 @@ impl FrontierSelector {
                     }
                     // U from P_fro and travel; ties fall back to distance.
                     _ if scene_graph => {
-                        let max = max_p_fro(scores, pool.iter().copied());
+                        // Normalised over every reachable frontier, as the reported scores are.
+                        let max = max_p_fro(scores, candidates.iter());
                         pool.iter().copied().max_by(|a, b| {
                             self.utility(scores, max, a)
                                 .total_cmp(&self.utility(scores, max, b))

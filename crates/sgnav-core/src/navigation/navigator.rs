@@ -553,13 +553,15 @@ impl Navigator {
             reason: reason.clone(),
         };
         let mut d = decision(action, Mode::Explore, target, path, reason.clone());
+        let ranked = self.frontiers.scores(&self.scores, &candidates);
         d.frontiers = candidates
             .iter()
-            .map(|c| FrontierInfo {
+            .zip(ranked)
+            .map(|(c, score)| FrontierInfo {
                 id: c.id,
                 position: [f64::from(c.cell_m[0]), f64::from(c.cell_m[1])],
                 distance_m: f64::from(c.distance_m),
-                score: self.frontiers.score(&self.scores, &candidates, c),
+                score,
             })
             .collect();
         if self.uses_scene_graph() && !self.scores.is_empty() {
