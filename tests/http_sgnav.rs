@@ -13,8 +13,8 @@
 mod common;
 
 use common::world::{Robot, Room};
-use common::{H, Run, TestServer, W, drive};
-use serde_json::{Value, json};
+use common::{Run, TestServer, bed_session_body, drive, open_session};
+use serde_json::Value;
 
 /// The session's own step budget; the run must end at the bed well inside it.
 const MAX_STEPS: u64 = 120;
@@ -23,18 +23,7 @@ const MAX_STEPS: u64 = 120;
 async fn run_to_the_bed(policy: &str) -> (Run, Value, Room) {
     let server = TestServer::start(|_| {}).await;
     let client = reqwest::Client::new();
-    let resp = client
-        .post(server.url("/v1/sessions"))
-        .json(&json!({
-            "goal": "a bed",
-            "camera": {"width": W, "height": H, "hfov_deg": 79.0},
-            "options": {"policy": policy, "seed": 3, "max_steps": MAX_STEPS},
-        }))
-        .send()
-        .await
-        .expect("create session");
-    assert_eq!(resp.status(), 201, "create session");
-    let info: Value = resp.json().await.expect("session json");
+    let info = open_session(&client, &server, &bed_session_body(policy, MAX_STEPS)).await;
     assert_eq!(info["options"]["policy"], policy);
     assert_eq!(info["options"]["reasoner"], "embedded");
     let id = info["session_id"].as_str().expect("session_id").to_string();

@@ -18,7 +18,7 @@
 mod common;
 
 use common::world::{Box3, Robot, Room};
-use common::{H, TestServer, W, b64, camera};
+use common::{TestServer, b64, bed_session_body, camera, open_session};
 use serde_json::{Value, json};
 
 const MAX_STEPS: u64 = 150;
@@ -45,18 +45,7 @@ fn room_with_cabinet() -> Room {
 async fn run(policy: &str, room: &Room, label: &mut Labeler<'_>) -> Vec<Value> {
     let server = TestServer::start(|_| {}).await;
     let client = reqwest::Client::new();
-    let resp = client
-        .post(server.url("/v1/sessions"))
-        .json(&json!({
-            "goal": "a bed",
-            "camera": {"width": W, "height": H, "hfov_deg": 79.0},
-            "options": {"policy": policy, "seed": 3, "max_steps": MAX_STEPS},
-        }))
-        .send()
-        .await
-        .expect("create session");
-    assert_eq!(resp.status(), 201);
-    let info: Value = resp.json().await.expect("session json");
+    let info = open_session(&client, &server, &bed_session_body(policy, MAX_STEPS)).await;
     let id = info["session_id"].as_str().expect("session_id").to_string();
     let k = camera();
     let mut robot = Robot::new([-2.2, -1.8], 0.6);

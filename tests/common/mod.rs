@@ -151,15 +151,30 @@ pub async fn create_session(
     goal: &str,
     policy: &str,
 ) -> String {
+    let v = open_session(client, server, &session_body(goal, policy)).await;
+    v["session_id"].as_str().expect("session_id").to_string()
+}
+
+/// `POST /v1/sessions` with `body` on the test camera; asserts 201 and returns the
+/// session's JSON.
+pub async fn open_session(client: &reqwest::Client, server: &TestServer, body: &Value) -> Value {
     let resp = client
         .post(server.url("/v1/sessions"))
-        .json(&session_body(goal, policy))
+        .json(body)
         .send()
         .await
         .expect("create session");
     assert_eq!(resp.status(), 201, "create session");
-    let v: Value = resp.json().await.expect("session json");
-    v["session_id"].as_str().expect("session_id").to_string()
+    resp.json().await.expect("session json")
+}
+
+/// A session body for "a bed" under `policy`, seed 3, ending after `max_steps` frames.
+pub fn bed_session_body(policy: &str, max_steps: u64) -> Value {
+    json!({
+        "goal": "a bed",
+        "camera": {"width": W, "height": H, "hfov_deg": 79.0},
+        "options": {"policy": policy, "seed": 3, "max_steps": max_steps},
+    })
 }
 
 /// Posts frame `seq` of `robot` in `room` and returns the decision; panics on any status
