@@ -104,7 +104,8 @@ pub struct NavigationConfig {
     /// Goal detections of one object needed before the agent may stop at it.
     pub goal_min_observations: u32,
     pub goal_min_score: f64,
-    /// Re-perception (policy `sgnav`): credibility S_thres needed within N_max observations.
+    /// Re-perception (policy `sgnav`): credibility S_thres needed within N_max evidence frames
+    /// (frames that saw the candidate or should have).
     pub credibility_threshold: f64,
     pub max_verify_observations: u32,
     /// Re-perception (policy `sgnav`): distinct views (k) a candidate needs besides S_thres.
