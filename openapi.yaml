@@ -17,7 +17,9 @@ info:
     route-not-found (404), snapshot-gone (404), method-not-allowed (405), stale-sequence (409),
     payload-too-large (413), invalid-input (422), unsupported-option (422),
     session-busy (429, Retry-After), too-many-sessions (429, Retry-After),
-    session-failed (500), internal (500), draining (503).
+    session-failed (500), internal (500), draining (503),
+    storage-unavailable (503, Retry-After: the session store did not take the record; nothing
+    was acknowledged, so re-sending the same request is safe).
   license:
     name: Apache-2.0
 paths:
@@ -242,7 +244,7 @@ paths:
   /readyz:
     get:
       operationId: readyz
-      summary: Readiness; 503 while draining
+      summary: Readiness; 503 while draining or while the session store does not answer
       responses:
         '200':
           description: Ready
@@ -802,7 +804,11 @@ components:
         edges: { type: array, items: { $ref: '#/components/schemas/GraphEdge' } }
     Health:
       type: object
-      required: [status, sessions]
+      required: [status, sessions, storage]
       properties:
         status: { type: string }
         sessions: { type: integer }
+        storage:
+          type: string
+          enum: [sqlite, postgres, none]
+          description: The store behind the sessions (`none`, memory only, lost on restart).

@@ -41,4 +41,11 @@ bash scripts/install_llm.sh >/dev/null
 # The Python client (clients/python) against the debug server binary.
 bash scripts/test_python.sh
 
+# The storage tests' PostgreSQL (tests/storage.rs): Debian's package, a throwaway cluster
+# on a free loopback port, stopped on exit. SGNAV_REQUIRE_POSTGRES makes those tests fail
+# instead of skipping if it is missing.
+source scripts/postgres.sh
+trap sgnav_postgres_stop EXIT
+export SGNAV_REQUIRE_POSTGRES=1
+
 cargo test --locked --workspace --all-targets

@@ -33,6 +33,19 @@ pub struct BenchArgs {
     /// Skip the loopback load run.
     #[arg(long)]
     pub skip_load: bool,
+    /// Skip the durability run (ack latency with the store on and off, bytes per frame,
+    /// recovery time).
+    #[arg(long)]
+    pub skip_storage: bool,
+    /// Seconds of paced load per store in the durability run.
+    #[arg(long, default_value_t = 10.0)]
+    pub storage_seconds: f64,
+    /// Also measure PostgreSQL at this URL in the durability run.
+    #[arg(long)]
+    pub storage_postgres_url: Option<String>,
+    /// Frames in the session the recovery measurement restores.
+    #[arg(long, default_value_t = 400)]
+    pub recovery_frames: u64,
     #[arg(long, default_value_t = 5.0)]
     pub overload_seconds: f64,
     /// Side of the explored square for the large-map planning measurement.
@@ -90,8 +103,8 @@ fn row(name: &str, s: Summary) {
     );
 }
 
-const WIDTH: u32 = 640;
-const HEIGHT: u32 = 480;
+pub(crate) const WIDTH: u32 = 640;
+pub(crate) const HEIGHT: u32 = 480;
 const TURN_RAD: f32 = std::f32::consts::PI / 6.0;
 
 /// Ten detections spread over the image, a mix of masks and boxes, one of them the goal.
@@ -126,12 +139,12 @@ fn detections(w: u32, h: u32) -> Vec<RawDetection> {
         .collect()
 }
 
-struct SyntheticFrame {
+pub(crate) struct SyntheticFrame {
     pose: Pose,
     png_b64: String,
 }
 
-fn synthetic_frames(k: &Intrinsics) -> anyhow::Result<Vec<SyntheticFrame>> {
+pub(crate) fn synthetic_frames(k: &Intrinsics) -> anyhow::Result<Vec<SyntheticFrame>> {
     (0..12)
         .map(|i| {
             let pose = Pose::horizontal(
@@ -170,7 +183,7 @@ fn raw(seq: u64, f: &SyntheticFrame, dets: &[RawDetection]) -> RawFrame {
     }
 }
 
-fn bench_request() -> CreateSessionRequest {
+pub(crate) fn bench_request() -> CreateSessionRequest {
     CreateSessionRequest {
         goal: "chair".to_string(),
         camera: CameraRequest {
@@ -304,9 +317,32 @@ struct LoadStats {
     other: u64,
 }
 
+/// Each frame's JSON body after its `{"seq":N,` (a `seq` is prepended per request), with
+/// `detections(i)` as the detections of frame `i`.
+pub(crate) fn frame_body_tails(
+    frames: &[SyntheticFrame],
+    detections: impl Fn(usize) -> serde_json::Value,
+) -> Vec<String> {
+    frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let p = f.pose.position();
+            let q = f.pose.orientation_xyzw();
+            format!(
+                "\"timestamp_s\":0.0,\"pose\":{{\"position\":[{},{},{}],\"orientation\":[{},{},{},{}]}},\"depth\":{{\"encoding\":\"png16_mm\",\"data\":\"{}\"}},\"detections\":{}}}",
+                p.x, p.y, p.z, q[0], q[1], q[2], q[3], f.png_b64, detections(i)
+            )
+        })
+        .collect()
+}
+
 async fn load_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut cfg = Config::default();
     cfg.server.listen = "127.0.0.1:0".to_string();
+    // The stage and overload figures are the navigator's: durability is measured on its
+    // own, side by side, in the storage run.
+    cfg.storage.url = "none".to_string();
     cfg.session.idle_timeout_s = 600.0;
     let cfg = Arc::new(cfg);
     let (listener, addr) = api::bind(&cfg).await?;
@@ -320,20 +356,9 @@ async fn load_bench(args: &BenchArgs) -> anyhow::Result<()> {
         .build()?;
     let k = Intrinsics::from_hfov(WIDTH, HEIGHT, 79f32.to_radians());
     let frames = Arc::new(synthetic_frames(&k)?);
-    let body_tail: Arc<Vec<String>> = Arc::new(
-        frames
-            .iter()
-            .map(|f| {
-                let p = f.pose.position();
-                let q = f.pose.orientation_xyzw();
-                let det = serde_json::json!([{"label": "chair", "score": 0.8, "bbox": [300, 200, 340, 260]}]);
-                format!(
-                    "\"timestamp_s\":0.0,\"pose\":{{\"position\":[{},{},{}],\"orientation\":[{},{},{},{}]}},\"depth\":{{\"encoding\":\"png16_mm\",\"data\":\"{}\"}},\"detections\":{}}}",
-                    p.x, p.y, p.z, q[0], q[1], q[2], q[3], f.png_b64, det
-                )
-            })
-            .collect(),
-    );
+    let one_chair =
+        serde_json::json!([{"label": "chair", "score": 0.8, "bbox": [300, 200, 340, 260]}]);
+    let body_tail: Arc<Vec<String>> = Arc::new(frame_body_tails(&frames, |_| one_chair.clone()));
     let mut ids = Vec::new();
     for _ in 0..args.load_sessions {
         let resp = client
@@ -525,6 +550,9 @@ pub async fn run(args: BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()>
     tokio::task::spawn_blocking(move || stage_bench(&a, heap)).await??;
     if !args.skip_load {
         load_bench(&args).await?;
+    }
+    if !args.skip_storage {
+        crate::bench_storage::run(&args).await?;
     }
     Ok(())
 }

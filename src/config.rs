@@ -27,6 +27,9 @@ pub struct Config {
     /// What is kept of each session's decisions and graph versions, and of closed
     /// sessions, for `GET /v1/sessions/{id}/decisions` and the dashboard's timeline.
     pub history: crate::session::HistoryConfig,
+    /// Where sessions are kept durably: `url = "sqlite://./sgnav-data/sgnav.db"` (the
+    /// default), `"postgres://..."`, or `"none"` (memory only, lost on restart).
+    pub storage: crate::storage::StorageConfig,
     pub log: LogConfig,
 }
 
@@ -319,6 +322,9 @@ impl Config {
         }
         if self.map.pixel_stride == 0 || self.map.pixel_stride > 16 {
             bad.push("map.pixel_stride must be within 1..=16".to_string());
+        }
+        if let Err(e) = self.storage.validate() {
+            bad.push(e);
         }
         if sgnav_core::mapping::FmmSolver::parse(&self.map.planner).is_none() {
             let names: Vec<&str> = sgnav_core::mapping::FmmSolver::ALL

@@ -2,9 +2,10 @@
 //! field for field. This is the one place the service translates its domain types into
 //! what it sends; HTTP, SSE and gRPC all serve the result.
 
-use sgnav_client::wire;
+use sgnav_client::{pb, wire};
 use sgnav_core::graph as cg;
 use sgnav_core::navigation as nav;
+use sgnav_core::perception::{ImageData, RawDetection, RawFrame, RawImage, RawMask};
 
 pub fn action(a: nav::Action) -> wire::Action {
     match a {
@@ -173,4 +174,88 @@ pub fn graph(g: cg::SceneGraph) -> wire::SceneGraph {
             })
             .collect(),
     }
+}
+
+/// Arrays of the wrong length become NaN-filled so validation names the field.
+fn fixed<const N: usize>(v: &[f64]) -> [f64; N] {
+    let mut out = [f64::NAN; N];
+    if v.len() == N {
+        out.copy_from_slice(v);
+    }
+    out
+}
+
+/// A gRPC frame as the perception layer's raw frame, so both transports (and the session
+/// store, which keeps frames in this form) share one validation path.
+pub fn raw_frame(f: pb::Frame) -> RawFrame {
+    let pose = f.pose.unwrap_or_default();
+    let depth = f.depth.unwrap_or_default();
+    RawFrame {
+        seq: f.seq,
+        timestamp_s: f.timestamp_s,
+        position: fixed::<3>(&pose.position),
+        orientation_xyzw: fixed::<4>(&pose.orientation),
+        depth: RawImage {
+            encoding: depth.encoding,
+            data: ImageData::Bytes(depth.data),
+        },
+        rgb: f.rgb.map(|r| RawImage {
+            encoding: r.encoding,
+            data: ImageData::Bytes(r.data),
+        }),
+        detections: f
+            .detections
+            .into_iter()
+            .map(|d| RawDetection {
+                label: d.label,
+                score: d.score,
+                bbox: if d.bbox.is_empty() {
+                    None
+                } else {
+                    Some(fixed::<4>(&d.bbox))
+                },
+                mask: d.mask.map(|m| RawMask {
+                    size: [
+                        m.size.first().copied().unwrap_or(0),
+                        m.size.get(1).copied().unwrap_or(0),
+                    ],
+                    counts: m.counts,
+                }),
+            })
+            .collect(),
+    }
+}
+
+/// A raw frame back into the wire protobuf, images as bytes: how the session store keeps
+/// it. The inverse of [`raw_frame`] for every frame that passed validation.
+pub fn raw_frame_to_pb(f: &RawFrame) -> Result<pb::Frame, base64::DecodeError> {
+    let image = |i: &RawImage| -> Result<pb::Image, base64::DecodeError> {
+        Ok(pb::Image {
+            encoding: i.encoding.clone(),
+            data: i.data.to_bytes()?,
+        })
+    };
+    Ok(pb::Frame {
+        seq: f.seq,
+        timestamp_s: f.timestamp_s,
+        pose: Some(pb::Pose {
+            position: f.position.to_vec(),
+            orientation: f.orientation_xyzw.to_vec(),
+        }),
+        depth: Some(image(&f.depth)?),
+        rgb: f.rgb.as_ref().map(image).transpose()?,
+        detections: f
+            .detections
+            .iter()
+            .map(|d| pb::Detection {
+                label: d.label.clone(),
+                score: d.score,
+                bbox: d.bbox.map(|b| b.to_vec()).unwrap_or_default(),
+                mask: d.mask.as_ref().map(|m| pb::Mask {
+                    size: m.size.to_vec(),
+                    counts: m.counts.clone(),
+                }),
+            })
+            .collect(),
+    })
 }

@@ -1,8 +1,8 @@
 //! sgnav: the navigation brain for fleets of robots. SG-Nav object-goal navigation as a
 //! long-running service: sessions are actors, frames go in, decisions come out.
 //!
-//! Dependency direction: `api → session → {perception, mapping, navigation, graph,
-//! reasoning} → llm`;
+//! Dependency direction: `api → session → {storage, llm, sgnav-core (perception, mapping,
+//! navigation, graph, reasoning)}`; `storage` keeps frames and decisions as wire types;
 //! `sim` and `bench` are clients of the public API.
 
 pub mod api;
@@ -10,10 +10,12 @@ pub mod bench;
 pub mod bench_geometry;
 pub mod bench_llm;
 pub mod bench_plan;
+pub mod bench_storage;
 pub mod config;
 pub mod contract;
 pub mod llm;
 pub mod metrics;
 pub mod session;
 pub mod sim_launch;
+pub mod storage;
 pub mod telemetry;

@@ -40,6 +40,12 @@ pub struct Metrics {
     pub sessions_created: Counter,
     pub sessions_closed: Family<OutcomeLabels, Counter>,
     pub actor_panics: Counter,
+    /// Sessions rebuilt from the store by replaying their frames.
+    pub restored_sessions: Counter,
+    /// Replayed decisions that differed (timings aside) from the stored ones.
+    pub restore_divergences: Counter,
+    /// The session store's writer (`sgnav_storage_*`).
+    pub storage: crate::storage::StorageStats,
     /// The shared LLM pool's families (`sgnav_llm_*`).
     pub llm: crate::llm::LlmMetrics,
 }
@@ -68,6 +74,8 @@ impl Metrics {
         let sessions_created = Counter::default();
         let sessions_closed = Family::<OutcomeLabels, Counter>::default();
         let actor_panics = Counter::default();
+        let restored_sessions = Counter::default();
+        let restore_divergences = Counter::default();
         registry.register("frames", "Frames received, by outcome", frames.clone());
         registry.register("decisions", "Decisions returned", decisions.clone());
         registry.register(
@@ -77,7 +85,7 @@ impl Metrics {
         );
         registry.register(
             "stage_duration_seconds",
-            "Per-frame processing time by stage (decode, map, plan, total)",
+            "Per-frame processing time by stage (decode, map, reason, plan, commit, total)",
             stage_seconds.clone(),
         );
         registry.register(
@@ -100,6 +108,18 @@ impl Metrics {
             "Session actors that panicked",
             actor_panics.clone(),
         );
+        registry.register(
+            "restored_sessions",
+            "Sessions rebuilt from the store by replaying their frames",
+            restored_sessions.clone(),
+        );
+        registry.register(
+            "restore_divergences",
+            "Replayed decisions that differed from the stored ones (timings aside)",
+            restore_divergences.clone(),
+        );
+        let storage = crate::storage::StorageStats::default();
+        storage.register(&mut registry);
         let llm = crate::llm::LlmMetrics::register(&mut registry);
         Self {
             registry,
@@ -112,6 +132,9 @@ impl Metrics {
             sessions_created,
             sessions_closed,
             actor_panics,
+            restored_sessions,
+            restore_divergences,
+            storage,
         }
     }
 

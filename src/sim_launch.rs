@@ -40,6 +40,8 @@ async fn start(opts: LaunchOptions) -> anyhow::Result<RunningService> {
     let mut cfg = crate::config::Config::default();
     cfg.server.listen = "127.0.0.1:0".to_string();
     cfg.session.max_sessions = opts.max_sessions;
+    // The evaluation measures navigation, not durability: its sessions are not stored.
+    cfg.storage.url = "none".to_string();
     cfg.llm.endpoints = endpoints(&opts.llm)?;
     let cfg = Arc::new(cfg);
     let (listener, addr) = crate::api::bind(&cfg).await?;

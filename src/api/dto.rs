@@ -10,6 +10,8 @@ use sgnav_core::perception::{ImageData, RawDetection, RawFrame, RawImage, RawMas
 pub struct Health {
     pub status: &'static str,
     pub sessions: usize,
+    /// The store behind the sessions: `sqlite`, `postgres`, or `none` (memory only).
+    pub storage: &'static str,
 }
 
 /// Wrong-length arrays become a non-finite entry so validation reports the field.

@@ -42,6 +42,8 @@ pub enum ApiError {
     #[error("the server is shutting down; retry against another instance")]
     Draining,
     #[error("{0}")]
+    StorageUnavailable(String),
+    #[error("{0}")]
     SessionFailed(String),
     #[error("{0}")]
     Internal(String),
@@ -63,7 +65,7 @@ impl ApiError {
             Self::SessionBusy { .. } | Self::TooManySessions { .. } => {
                 StatusCode::TOO_MANY_REQUESTS
             }
-            Self::Draining => StatusCode::SERVICE_UNAVAILABLE,
+            Self::Draining | Self::StorageUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             Self::SessionFailed(_) | Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -83,6 +85,7 @@ impl ApiError {
             Self::SessionBusy { .. } => "session-busy",
             Self::TooManySessions { .. } => "too-many-sessions",
             Self::Draining => "draining",
+            Self::StorageUnavailable(_) => "storage-unavailable",
             Self::SessionFailed(_) => "session-failed",
             Self::Internal(_) => "internal",
         }
@@ -102,6 +105,7 @@ impl ApiError {
             Self::SessionBusy { .. } => "Session busy",
             Self::TooManySessions { .. } => "Too many sessions",
             Self::Draining => "Server draining",
+            Self::StorageUnavailable(_) => "Storage unavailable",
             Self::SessionFailed(_) => "Session failed",
             Self::Internal(_) => "Internal error",
         }
@@ -119,7 +123,7 @@ impl ApiError {
             Self::MethodNotAllowed => Code::Unimplemented,
             Self::StaleSequence(_) => Code::Aborted,
             Self::SessionBusy { .. } | Self::TooManySessions { .. } => Code::ResourceExhausted,
-            Self::Draining => Code::Unavailable,
+            Self::Draining | Self::StorageUnavailable(_) => Code::Unavailable,
             Self::SessionFailed(_) | Self::Internal(_) => Code::Internal,
         }
     }
@@ -137,7 +141,7 @@ impl ApiError {
         match self {
             Self::SessionBusy { retry_after_s, .. }
             | Self::TooManySessions { retry_after_s, .. } => Some(*retry_after_s),
-            Self::Draining => Some(1),
+            Self::Draining | Self::StorageUnavailable(_) => Some(1),
             _ => None,
         }
     }
@@ -186,6 +190,7 @@ impl ApiError {
                 retry_after_s,
             },
             SessionError::Draining => Self::Draining,
+            SessionError::Storage(_) => Self::StorageUnavailable(e.to_string()),
             SessionError::SnapshotGone(_) => Self::SnapshotGone(e.to_string()),
         }
     }
@@ -194,6 +199,10 @@ impl ApiError {
         match e {
             FrameError::Input(p) => Self::from(p),
             FrameError::Session(s) => Self::from_session(s, retry_after_s),
+            e @ FrameError::SeqOutOfRange(_) => Self::Invalid {
+                detail: e.to_string(),
+                field: Some("seq".to_string()),
+            },
         }
     }
 

@@ -19,6 +19,14 @@ pub struct NavigatorService {
 }
 
 impl NavigatorService {
+    /// Restores the session from the store first if this process does not have it.
+    async fn load(&self, id: &str) -> Result<(), Status> {
+        self.registry
+            .load(id)
+            .await
+            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))
+    }
+
     fn retry_after_s(&self) -> u32 {
         self.registry.config().session.retry_after_s
     }
@@ -59,6 +67,7 @@ impl Navigator for NavigatorService {
         let info = self
             .registry
             .create(&req)
+            .await
             .map_err(|e| self.reject(ApiError::from_create(e, self.retry_after_s())))?;
         Ok(Response::new(conv::session(&info)))
     }
@@ -68,6 +77,7 @@ impl Navigator for NavigatorService {
         request: Request<pb::GetSessionRequest>,
     ) -> Result<Response<pb::Session>, Status> {
         let id = request.into_inner().session_id;
+        self.load(&id).await?;
         let handle = self
             .registry
             .get(&id)
@@ -94,8 +104,10 @@ impl Navigator for NavigatorService {
         request: Request<pb::DeleteSessionRequest>,
     ) -> Result<Response<pb::DeleteSessionResponse>, Status> {
         let id = request.into_inner().session_id;
+        self.load(&id).await?;
         self.registry
             .delete(&id)
+            .await
             .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
         Ok(Response::new(pb::DeleteSessionResponse { session_id: id }))
     }
@@ -127,6 +139,7 @@ impl Navigator for NavigatorService {
         request: Request<pb::GetGraphRequest>,
     ) -> Result<Response<pb::SceneGraph>, Status> {
         let req = request.into_inner();
+        self.load(&req.session_id).await?;
         let reject = |e| self.reject(ApiError::from_session(e, self.retry_after_s()));
         let graph = match req.version {
             Some(v) => conv::graph(&*self.registry.graph_at(&req.session_id, v).map_err(reject)?),
@@ -150,9 +163,11 @@ impl Navigator for NavigatorService {
                 }));
             }
         };
+        self.load(&req.session_id).await?;
         let page = self
             .registry
             .decisions(&req.session_id, req.after_seq, limit)
+            .await
             .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?;
         Ok(Response::new(conv::decision_page(&page)))
     }
@@ -162,6 +177,7 @@ impl Navigator for NavigatorService {
         request: Request<pb::GetMapRequest>,
     ) -> Result<Response<pb::MapImage>, Status> {
         let req = request.into_inner();
+        self.load(&req.session_id).await?;
         let reject = |e| self.reject(ApiError::from_session(e, self.retry_after_s()));
         let map = match req.step {
             Some(step) => {

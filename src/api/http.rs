@@ -83,6 +83,7 @@ async fn create_session(
     let info = st
         .registry
         .create(&req)
+        .await
         .map_err(|e| ApiError::from_create(e, st.retry_after_s()))?;
     let mut headers = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/sessions/{}", info.session_id)) {
@@ -138,6 +139,10 @@ async fn get_decisions(
     Path(id): Path<String>,
     query: QueryParams,
 ) -> Result<Response, ApiError> {
+    st.registry
+        .load(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     let params = query_params(query)?;
     let after_seq = query_value::<u64>(&params, "after_seq", "a non-negative integer")?;
     let limit = query_value::<usize>(&params, "limit", "an integer")?.unwrap_or(DEFAULT_PAGE);
@@ -150,6 +155,7 @@ async fn get_decisions(
     let page = st
         .registry
         .decisions(&id, after_seq, limit)
+        .await
         .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     Ok(axum::Json(page).into_response())
 }
@@ -159,6 +165,10 @@ async fn get_session(
     State(st): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
+    st.registry
+        .load(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     let handle = st
         .registry
         .get(&id)
@@ -172,7 +182,12 @@ async fn delete_session(
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     st.registry
+        .load(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    st.registry
         .delete(&id)
+        .await
         .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -185,6 +200,10 @@ async fn submit_frame(
     Path(id): Path<String>,
     request: axum::extract::Request,
 ) -> Result<Response, ApiError> {
+    st.registry
+        .load(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     let admission = st
         .registry
         .admit(&id)
@@ -209,6 +228,10 @@ async fn get_graph(
     Path(id): Path<String>,
     query: QueryParams,
 ) -> Result<Response, ApiError> {
+    st.registry
+        .load(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     let params = query_params(query)?;
     let reject = |e| ApiError::from_session(e, st.retry_after_s());
     match query_value::<u64>(&params, "version", "a non-negative integer")? {
@@ -229,6 +252,10 @@ async fn get_map(
     Path(id): Path<String>,
     query: QueryParams,
 ) -> Result<Response, ApiError> {
+    st.registry
+        .load(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     let params = query_params(query)?;
     let reject = |e| ApiError::from_session(e, st.retry_after_s());
     let mut headers = HeaderMap::new();
@@ -254,23 +281,39 @@ async fn get_map(
     Ok((headers, map.png).into_response())
 }
 
+fn storage_name(st: &AppState) -> &'static str {
+    st.registry
+        .storage()
+        .map_or("none", |s| s.backend().as_str())
+}
+
+/// Liveness: the process serves requests (the store is not asked, so a database outage
+/// does not get the pod restarted).
 async fn healthz(State(st): State<AppState>) -> axum::Json<Health> {
     axum::Json(Health {
         status: "ok",
         sessions: st.registry.len(),
+        storage: storage_name(&st),
     })
 }
 
+/// Readiness: not draining, and the store answers (503 `storage-unavailable` when it
+/// does not, so a proxy sends new work elsewhere).
 async fn readyz(State(st): State<AppState>) -> Response {
     if st.registry.is_draining() {
-        ApiError::Draining.into_response()
-    } else {
-        axum::Json(Health {
-            status: "ready",
-            sessions: st.registry.len(),
-        })
-        .into_response()
+        return ApiError::Draining.into_response();
     }
+    if let Some(storage) = st.registry.storage()
+        && let Err(e) = storage.health().await
+    {
+        return ApiError::StorageUnavailable(e.to_string()).into_response();
+    }
+    axum::Json(Health {
+        status: "ready",
+        sessions: st.registry.len(),
+        storage: storage_name(&st),
+    })
+    .into_response()
 }
 
 /// The shared LLM pool: endpoints and breakers, queue depth, caches, and per-session

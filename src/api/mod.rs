@@ -115,7 +115,17 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let metrics = Arc::new(Metrics::new());
-    let registry = Registry::new(cfg.clone(), metrics)?;
+    let storage = crate::storage::Storage::open(&cfg.storage, metrics.storage.clone()).await?;
+    if storage.is_none() {
+        tracing::warn!(
+            "storage.url = \"none\": sessions live in memory only and are lost on restart"
+        );
+    }
+    let sweeper = CancellationToken::new();
+    if let Some(storage) = storage.clone() {
+        tokio::spawn(sweep_closed_sessions(storage, sweeper.clone()));
+    }
+    let registry = Registry::new(cfg.clone(), metrics, storage)?;
     let App { router, health } = build_app(registry.clone()).await?;
     dashboard::log_libraries();
     let signalled = CancellationToken::new();
@@ -144,8 +154,26 @@ pub async fn serve(
         }
     }
     registry.close_all(grace).await;
+    sweeper.cancel();
     tracing::info!("stopped");
     Ok(())
+}
+
+/// Deletes closed sessions past `storage.retention_closed_s`, once a minute (the first
+/// right away), until `stop`; a sweep is one short transaction, so stopping in the middle
+/// of one loses nothing.
+async fn sweep_closed_sessions(storage: crate::storage::Storage, stop: CancellationToken) {
+    let mut every = tokio::time::interval(Duration::from_secs(60));
+    every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = stop.cancelled() => return,
+            _ = every.tick() => {}
+        }
+        if let Err(e) = storage.sweep(crate::session::unix_now_s()).await {
+            tracing::warn!(error = %e, "sweeping closed sessions from the store failed");
+        }
+    }
 }
 
 /// Resolves on SIGTERM or ctrl-c.

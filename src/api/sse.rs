@@ -19,6 +19,10 @@ pub async fn session_events(
     State(st): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
+    st.registry
+        .load(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.registry.config().session.retry_after_s))?;
     let handle = st
         .registry
         .get(&id)

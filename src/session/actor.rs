@@ -1,13 +1,16 @@
 //! One tokio task per session, owning all of that session's state; reached only through
 //! its bounded mailbox, so no lock guards the map or the planner.
 
+mod replay;
+
 use super::error::SessionError;
 use super::history::{AgentPlace, HistoryStore};
 use super::spec::SessionSpec;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
-use sgnav_client::wire::{Decision, Mode, SceneGraph, SessionOutcome, TargetKind};
+use crate::storage::{FrameRecord, Storage, StoredFrame};
+use sgnav_client::wire::{Decision, DecisionRecord, Mode, SceneGraph, SessionOutcome, TargetKind};
 use sgnav_core::navigation::{MapImage, Navigator};
-use sgnav_core::perception::Frame;
+use sgnav_core::perception::{Frame, Limits};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -25,6 +28,8 @@ pub const FAULT_INJECTION_STALL_MS: u64 = 400;
 pub(crate) enum Command {
     Frame {
         frame: Box<Frame>,
+        /// The frame as the wire protobuf, for the store (`None` without storage).
+        frame_pb: Option<Vec<u8>>,
         decode_ms: f64,
         reply: oneshot::Sender<Result<Arc<Decision>, SessionError>>,
     },
@@ -70,6 +75,24 @@ pub(crate) struct Actor {
     pub graph_version: u64,
     /// Where this session's decisions, graph snapshots and final state are kept.
     pub history: Arc<dyn HistoryStore>,
+    /// The durable store; `None` with `storage.url = "none"`.
+    pub storage: Option<Storage>,
+    /// A decision computed but not yet durable (its commit failed): it is made durable,
+    /// and only then sent, before any later frame is taken.
+    pub pending: Option<Pending>,
+    /// Frames to replay before the first command: a session restored from the store.
+    pub restore: Vec<StoredFrame>,
+    /// Set once the restored frames are replayed (true from the start for a new session).
+    pub ready: watch::Sender<bool>,
+    /// Perception limits, for decoding restored frames as the registry decoded them.
+    pub limits: Limits,
+}
+
+/// A decision and its record, waiting for a successful commit.
+pub(crate) struct Pending {
+    record: FrameRecord,
+    decision: Arc<Decision>,
+    place: AgentPlace,
 }
 
 /// How the search ended, judged at the first decision in mode `done`: at a goal object it
@@ -88,7 +111,8 @@ pub(crate) fn outcome_of(d: &Decision, max_steps: u32) -> Option<SessionOutcome>
     })
 }
 
-pub(crate) fn unix_now_s() -> f64 {
+/// Wall-clock now, Unix seconds (0 before 1970).
+pub fn unix_now_s() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs_f64())
@@ -115,6 +139,10 @@ impl Actor {
         shutdown: CancellationToken,
     ) -> &'static str {
         self.snapshot_graph();
+        if !self.restore.is_empty() {
+            self.replay_restored(&cancel, &shutdown).await;
+        }
+        self.ready.send_replace(true);
         let mut deadline = tokio::time::Instant::now() + self.idle_timeout;
         let reason = loop {
             tokio::select! {
@@ -149,6 +177,22 @@ impl Actor {
         };
         self.history
             .close(&self.id, self.info.borrow().clone(), map);
+        // A shutdown leaves the session open in the store: the next start restores it.
+        if let Some(storage) = &self.storage
+            && (reason != "shutdown" || self.failed.is_some())
+        {
+            let info = self.info.borrow().clone();
+            match serde_json::to_string(&info) {
+                Ok(json) => {
+                    if let Err(e) = storage.close_session(&self.id, json, now, reason).await {
+                        tracing::warn!(session_id = %self.id, error = %e, "closing the session in the store failed");
+                    }
+                }
+                Err(e) => {
+                    tracing::warn!(session_id = %self.id, error = %e, "session info to JSON failed")
+                }
+            }
+        }
         // Nobody listening is fine: the session is going away either way.
         let _ = self.events.send(SessionEvent::Closed { reason });
         reason
@@ -163,10 +207,13 @@ impl Actor {
         match cmd {
             Command::Frame {
                 frame,
+                frame_pb,
                 decode_ms,
                 reply,
             } => {
-                let result = self.on_frame(*frame, decode_ms, cancel, shutdown).await;
+                let result = self
+                    .on_frame(*frame, frame_pb, decode_ms, cancel, shutdown)
+                    .await;
                 // The client may have gone away; the decision is kept for a replay.
                 let _ = reply.send(result);
             }
@@ -280,15 +327,41 @@ impl Actor {
         }
     }
 
+    /// Makes a pending decision durable; on success it is published and becomes `last`.
+    async fn flush_pending(&mut self) -> Result<Option<Arc<Decision>>, SessionError> {
+        let Some(p) = self.pending.take() else {
+            return Ok(None);
+        };
+        let Some(storage) = &self.storage else {
+            return Ok(None);
+        };
+        match storage.append_frame(p.record.clone()).await {
+            Ok(()) => {
+                self.publish(p.decision.clone(), p.place, true);
+                Ok(Some(p.decision))
+            }
+            Err(e) => {
+                self.pending = Some(p);
+                Err(SessionError::Storage(e.to_string()))
+            }
+        }
+    }
+
     async fn on_frame(
         &mut self,
         frame: Frame,
+        frame_pb: Option<Vec<u8>>,
         decode_ms: f64,
         cancel: &CancellationToken,
         shutdown: &CancellationToken,
     ) -> Result<Arc<Decision>, SessionError> {
         if let Some(reason) = &self.failed {
             return Err(self.failed_error(reason));
+        }
+        if let Some(flushed) = self.flush_pending().await?
+            && flushed.seq == frame.seq
+        {
+            return Ok(flushed);
         }
         if let Some((last_seq, last)) = &self.last {
             if frame.seq == *last_seq {
@@ -307,6 +380,57 @@ impl Actor {
                 });
             }
         }
+        let started = Instant::now();
+        let (mut decision, place) = self.compute(&frame, cancel, shutdown).await?;
+        decision.timings_ms.decode = decode_ms;
+        decision.timings_ms.total = decode_ms + started.elapsed().as_secs_f64() * 1000.0;
+        self.metrics.observe_stage("map", decision.timings_ms.map);
+        self.metrics
+            .observe_stage("reason", decision.timings_ms.reason);
+        self.metrics.observe_stage("plan", decision.timings_ms.plan);
+        self.metrics
+            .observe_stage("total", decision.timings_ms.total);
+        let decision = Arc::new(decision);
+        if let (Some(storage), Some(frame_pb)) = (&self.storage, frame_pb) {
+            let now = unix_now_s();
+            let kept = DecisionRecord {
+                decided_at_s: now,
+                graph_version: self.nav.graph_version(),
+                position: place.position,
+                heading_rad: place.heading_rad,
+                decision: decision.as_ref().clone(),
+            };
+            let record = FrameRecord::new(&self.id, &frame_pb, &kept, now)
+                .map_err(|e| SessionError::Storage(e.to_string()))?;
+            let commit_started = Instant::now();
+            let written = storage.append_frame(record.clone()).await;
+            self.metrics
+                .observe_stage("commit", commit_started.elapsed().as_secs_f64() * 1000.0);
+            if let Err(e) = written {
+                // Not acknowledged: the robot re-sends this seq (or sends the next one) and
+                // the commit is retried first, so the store never skips a frame the
+                // navigator has taken in.
+                self.pending = Some(Pending {
+                    record,
+                    decision,
+                    place,
+                });
+                return Err(SessionError::Storage(e.to_string()));
+            }
+        }
+        self.publish(decision.clone(), place, true);
+        Ok(decision)
+    }
+
+    /// Runs one frame through the navigator: map, graph, reasoning, plan. Deterministic
+    /// for a given session and frame sequence with the embedded reasoner, which is what
+    /// restoring a session from the store relies on.
+    async fn compute(
+        &mut self,
+        frame: &Frame,
+        cancel: &CancellationToken,
+        shutdown: &CancellationToken,
+    ) -> Result<(Decision, AgentPlace), SessionError> {
         let started = Instant::now();
         let inject = self.fault_injection
             && frame
@@ -329,7 +453,7 @@ impl Actor {
                 #[allow(clippy::panic)]
                 std::panic::panic_any("fault injection: actor panic requested by the frame");
             }
-            nav.ingest(&frame)
+            nav.ingest(frame)
         }));
         let mut ingested = match ingested {
             Ok(i) => i,
@@ -344,33 +468,37 @@ impl Actor {
             .await?;
         ingested.reason_ms = reason_started.elapsed().as_secs_f64() * 1000.0;
         let nav = &mut self.nav;
-        let mut decision = match catch_unwind(AssertUnwindSafe(|| nav.conclude(ingested))) {
+        let decision = match catch_unwind(AssertUnwindSafe(|| nav.conclude(ingested))) {
             Ok(d) => crate::contract::decision(d),
             Err(payload) => return Err(self.fail(frame.seq, payload.as_ref())),
         };
-        decision.timings_ms.decode = decode_ms;
-        decision.timings_ms.total = decode_ms + started.elapsed().as_secs_f64() * 1000.0;
-        self.metrics.observe_stage("map", decision.timings_ms.map);
-        self.metrics
-            .observe_stage("reason", decision.timings_ms.reason);
-        self.metrics.observe_stage("plan", decision.timings_ms.plan);
-        self.metrics
-            .observe_stage("total", decision.timings_ms.total);
-        self.metrics
-            .frames
-            .get_or_create(&OutcomeLabels {
-                outcome: "accepted",
-            })
-            .inc();
-        self.metrics
-            .decisions
-            .get_or_create(&DecisionLabels {
-                action: decision.action.as_str(),
-                mode: decision.mode.as_str(),
-                policy: self.spec.options.policy.as_str(),
-            })
-            .inc();
-        let decision = Arc::new(decision);
+        let position = frame.pose.position();
+        let place = AgentPlace {
+            position: [position.x, position.y, position.z].map(f64::from),
+            heading_rad: f64::from(frame.pose.yaw_rad()),
+        };
+        Ok((decision, place))
+    }
+
+    /// Makes an acknowledged decision visible: `last`, the session info, metrics, the
+    /// history, and (when `live`) the event stream.
+    fn publish(&mut self, decision: Arc<Decision>, place: AgentPlace, live: bool) {
+        if live {
+            self.metrics
+                .frames
+                .get_or_create(&OutcomeLabels {
+                    outcome: "accepted",
+                })
+                .inc();
+            self.metrics
+                .decisions
+                .get_or_create(&DecisionLabels {
+                    action: decision.action.as_str(),
+                    mode: decision.mode.as_str(),
+                    policy: self.spec.options.policy.as_str(),
+                })
+                .inc();
+        }
         self.last = Some((decision.seq, decision.clone()));
         let now = unix_now_s();
         let (step, mode, seq) = (decision.step, decision.mode, decision.seq);
@@ -420,13 +548,11 @@ impl Actor {
         if self.history.wants_map(&self.id, step) {
             self.snapshot_map(step);
         }
-        let position = frame.pose.position();
-        let place = AgentPlace {
-            position: [position.x, position.y, position.z].map(f64::from),
-            heading_rad: f64::from(frame.pose.yaw_rad()),
-        };
         self.history
             .record_decision(&self.id, now, version, place, decision.clone());
+        if !live {
+            return;
+        }
         let _ = self.events.send(SessionEvent::Decision(decision.clone()));
         if graph_changed {
             let (nodes, edges) = self.nav.graph_size();
@@ -436,6 +562,5 @@ impl Actor {
                 edges,
             });
         }
-        Ok(decision)
     }
 }

@@ -16,6 +16,9 @@ pub enum SessionError {
     Draining,
     #[error("session {0} closed while the request was in flight")]
     Closed(String),
+    /// The store did not take the record; nothing was acknowledged, so retrying is safe.
+    #[error("{0}; retry the request")]
+    Storage(String),
     /// A graph version or map step older than any snapshot the history still keeps.
     #[error("{0}")]
     SnapshotGone(String),

@@ -7,6 +7,7 @@ pub mod history;
 mod registry;
 pub mod spec;
 
+pub use actor::unix_now_s;
 pub use actor::{
     FAULT_INJECTION_PANIC_LABEL, FAULT_INJECTION_STALL_LABEL, FAULT_INJECTION_STALL_MS,
     ReasoningStats, SessionEvent, SessionInfo, SessionState,

@@ -3,6 +3,8 @@
 //! also answers from the [`HistoryStore`] for what outlives an actor: decision pages,
 //! graph snapshots, and the final state and map of recently closed sessions.
 
+mod restore;
+
 use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix_now_s};
 use super::error::SessionError;
 use super::history::{GraphLookupError, HistoryStore, MapSnapshot, MemoryHistory};
@@ -11,6 +13,7 @@ use crate::config::Config;
 use crate::llm::LlmPool;
 use crate::llm::LlmReasoner;
 use crate::metrics::{Metrics, OutcomeLabels};
+use crate::storage::{SessionRecord, Storage, StoredFrame};
 use dashmap::DashMap;
 use sgnav_client::wire::{Decision, DecisionPage, SceneGraph};
 use sgnav_core::navigation::{MapImage, Navigator};
@@ -32,6 +35,9 @@ pub struct SessionHandle {
     info: watch::Receiver<SessionInfo>,
     events: broadcast::Sender<SessionEvent>,
     cancel: CancellationToken,
+    /// False while the actor replays a restored session's stored frames: requests wait
+    /// for it ([`Registry::load`]) so none sees a half-restored session.
+    ready: watch::Receiver<bool>,
     /// Frames admitted and not yet answered: one being processed plus a full mailbox.
     /// Taken before decoding, so overload is refused at once instead of queueing work.
     admitted: Arc<tokio::sync::Semaphore>,
@@ -44,6 +50,14 @@ impl SessionHandle {
 
     pub fn subscribe(&self) -> broadcast::Receiver<SessionEvent> {
         self.events.subscribe()
+    }
+
+    /// Resolves once the session is fully restored (at once for a session that was not),
+    /// or its actor has ended.
+    pub async fn ready(&self) {
+        let mut ready = self.ready.clone();
+        // An error means the actor is gone: the request that follows gets `closed`.
+        let _ = ready.wait_for(|r| *r).await;
     }
 
     /// Resolves when the session's actor has ended for any reason.
@@ -65,6 +79,9 @@ pub enum FrameError {
     Input(#[from] PerceptionError),
     #[error(transparent)]
     Session(#[from] SessionError),
+    /// The store keeps `seq` as a signed 64-bit integer.
+    #[error("seq {0} is above the largest the store keeps (2^63 - 1)")]
+    SeqOutOfRange(u64),
 }
 
 /// Why a session was not created.
@@ -94,12 +111,21 @@ pub struct Registry {
     /// Stops the actors once the API has drained.
     shutdown: CancellationToken,
     tasks: TaskTracker,
-    /// Decisions, graph snapshots and closed sessions (in memory today).
+    /// Decisions, graph snapshots and closed sessions, in memory (bounded).
     history: Arc<dyn HistoryStore>,
+    /// The durable store (`None`: `storage.url = "none"`).
+    storage: Option<Storage>,
+    /// Held while a session is restored from the store, so two first requests for it
+    /// restore it once.
+    restoring: tokio::sync::Mutex<()>,
 }
 
 impl Registry {
-    pub fn new(cfg: Arc<Config>, metrics: Arc<Metrics>) -> anyhow::Result<Arc<Self>> {
+    pub fn new(
+        cfg: Arc<Config>,
+        metrics: Arc<Metrics>,
+        storage: Option<Storage>,
+    ) -> anyhow::Result<Arc<Self>> {
         let embedded = EmbeddedReasoner::builtin()?;
         let reasoner: Arc<dyn Reasoner> = Arc::new(embedded.clone());
         let shutdown = CancellationToken::new();
@@ -114,6 +140,8 @@ impl Registry {
         let history: Arc<dyn HistoryStore> = Arc::new(MemoryHistory::new(cfg.history.clone()));
         Ok(Arc::new(Self {
             history,
+            storage,
+            restoring: tokio::sync::Mutex::new(()),
             sessions: DashMap::new(),
             reasoner,
             embedded,
@@ -139,6 +167,11 @@ impl Registry {
 
     pub fn metrics(&self) -> &Arc<Metrics> {
         &self.metrics
+    }
+
+    /// The durable store, when one is configured.
+    pub fn storage(&self) -> Option<&Storage> {
+        self.storage.as_ref()
     }
 
     pub fn is_draining(&self) -> bool {
@@ -177,7 +210,8 @@ impl Registry {
         self.sessions.is_empty()
     }
 
-    pub fn create(
+    /// Opens a session; with a store, its row is durable before this returns.
+    pub async fn create(
         self: &Arc<Self>,
         req: &CreateSessionRequest,
     ) -> Result<SessionInfo, CreateError> {
@@ -189,6 +223,33 @@ impl Registry {
         }
         let spec = Arc::new(SessionSpec::resolve(req, &self.cfg)?);
         let id: Arc<str> = Arc::from(uuid::Uuid::new_v4().simple().to_string());
+        let created_at_s = unix_now_s();
+        if let Some(storage) = &self.storage {
+            let request_json = serde_json::to_string(req)
+                .map_err(|e| CreateError::Internal(format!("request to JSON: {e}")))?;
+            storage
+                .create_session(SessionRecord {
+                    id: id.to_string(),
+                    request_json,
+                    created_at_s,
+                })
+                .await
+                .map_err(|e| SessionError::Storage(e.to_string()))?;
+        }
+        let info = self.spawn(id, spec, created_at_s, Vec::new())?;
+        self.metrics.sessions_created.inc();
+        tracing::info!(session_id = %info.session_id, goal = %info.goal, "session created");
+        Ok(info)
+    }
+
+    /// Starts the actor of a session (new, or restored with the frames to replay).
+    pub(super) fn spawn(
+        self: &Arc<Self>,
+        id: Arc<str>,
+        spec: Arc<SessionSpec>,
+        created_at_s: f64,
+        restore: Vec<StoredFrame>,
+    ) -> Result<SessionInfo, CreateError> {
         let params = spec.nav_params(&self.cfg);
         let info = SessionInfo {
             session_id: id.to_string(),
@@ -202,7 +263,7 @@ impl Registry {
             frames: 0,
             mode: sgnav_client::wire::Mode::LookAround,
             last_seq: None,
-            created_at_s: unix_now_s(),
+            created_at_s,
             last_decision_at_s: None,
             error: None,
             reasoning: Default::default(),
@@ -212,6 +273,7 @@ impl Registry {
         };
         let (tx, rx) = mpsc::channel(self.cfg.session.mailbox_capacity);
         let (info_tx, info_rx) = watch::channel(info.clone());
+        let (ready_tx, ready_rx) = watch::channel(restore.is_empty());
         let (events, _) = broadcast::channel(64);
         let cancel = CancellationToken::new();
         let llm = match (spec.options.reasoner, &self.llm) {
@@ -251,6 +313,11 @@ impl Registry {
             failed: None,
             graph_version: 0,
             history: self.history.clone(),
+            storage: self.storage.clone(),
+            pending: None,
+            restore,
+            ready: ready_tx,
+            limits: self.limits,
         };
         self.history.open(&id);
         let handle = SessionHandle {
@@ -260,12 +327,12 @@ impl Registry {
             info: info_rx,
             events,
             cancel: cancel.clone(),
+            ready: ready_rx,
             admitted: Arc::new(tokio::sync::Semaphore::new(
                 self.cfg.session.mailbox_capacity + 1,
             )),
         };
         self.sessions.insert(id.clone(), handle);
-        self.metrics.sessions_created.inc();
         self.metrics.active_sessions.inc();
         let registry = Arc::downgrade(self);
         let shutdown = self.shutdown.clone();
@@ -285,7 +352,6 @@ impl Registry {
                 .inc();
             tracing::info!(session_id = %id, reason, "session closed");
         });
-        tracing::info!(session_id = %info.session_id, goal = %info.goal, "session created");
         Ok(info)
     }
 
@@ -321,18 +387,16 @@ impl Registry {
 
     /// One page of a session's decisions, with the session as it is (live) or as it
     /// ended (recently closed).
-    pub fn decisions(
+    pub async fn decisions(
         &self,
         id: &str,
         after_seq: Option<u64>,
         limit: usize,
     ) -> Result<DecisionPage, SessionError> {
-        let info = match self.sessions.get(id) {
-            Some(h) => h.value().info(),
-            None => self
-                .history
-                .closed_info(id)
-                .ok_or_else(|| SessionError::NotFound(id.to_string()))?,
+        let live = self.sessions.get(id).map(|h| h.value().info());
+        let info = match live.or_else(|| self.history.closed_info(id)) {
+            Some(info) => info,
+            None => return self.stored_decisions(id, after_seq, limit).await,
         };
         let page = self
             .history
@@ -362,7 +426,10 @@ impl Registry {
             })
     }
 
-    pub fn delete(&self, id: &str) -> Result<(), SessionError> {
+    /// Closes a session. With a store, the session is closed there before this returns
+    /// (under the restore lock), so no later request can restore it.
+    pub async fn delete(&self, id: &str) -> Result<(), SessionError> {
+        let _guard = self.restoring.lock().await;
         let (_, handle) = self
             .sessions
             .remove(id)
@@ -374,9 +441,18 @@ impl Registry {
             info.state = SessionState::Closed;
         }
         info.close_reason = Some("deleted".to_string());
-        info.closed_at_s = Some(unix_now_s());
-        self.history.closing(id, info);
+        let now = unix_now_s();
+        info.closed_at_s = Some(now);
+        self.history.closing(id, info.clone());
         handle.cancel.cancel();
+        if let Some(storage) = &self.storage {
+            let json = serde_json::to_string(&info)
+                .map_err(|e| SessionError::Storage(format!("session info to JSON: {e}")))?;
+            storage
+                .close_session(id, json, now, "deleted")
+                .await
+                .map_err(|e| SessionError::Storage(e.to_string()))?;
+        }
         Ok(())
     }
 
@@ -404,10 +480,11 @@ impl Registry {
 
     /// Admits, validates and decodes `raw`, then queues it.
     pub async fn submit_frame(
-        &self,
+        self: &Arc<Self>,
         id: &str,
         raw: &RawFrame,
     ) -> Result<Arc<Decision>, FrameError> {
+        self.load(id).await?;
         let admission = self.admit(id)?;
         self.submit_admitted(admission, raw).await
     }
@@ -436,11 +513,24 @@ impl Registry {
         }
         let started = Instant::now();
         let frame = perception::decode_frame(raw, &handle.spec.intrinsics(), &self.limits)?;
+        let frame_pb = match &self.storage {
+            Some(_) => {
+                if i64::try_from(raw.seq).is_err() {
+                    return Err(FrameError::SeqOutOfRange(raw.seq));
+                }
+                Some(
+                    crate::storage::encode_frame(raw)
+                        .map_err(|e| SessionError::Storage(e.to_string()))?,
+                )
+            }
+            None => None,
+        };
         let decode_ms = started.elapsed().as_secs_f64() * 1000.0;
         self.metrics.observe_stage("decode", decode_ms);
         let (reply, answer) = oneshot::channel();
         let cmd = Command::Frame {
             frame: Box::new(frame),
+            frame_pb,
             decode_ms,
             reply,
         };

@@ -33,6 +33,8 @@ impl TestServer {
         cfg.server.listen = "127.0.0.1:0".to_string();
         cfg.session.fault_injection = true;
         cfg.server.shutdown_grace_s = 5.0;
+        // Memory only unless a test asks for a store (tests/storage.rs does).
+        cfg.storage.url = "none".to_string();
         tweak(&mut cfg);
         cfg.validate().expect("test config is valid");
         let cfg = Arc::new(cfg);

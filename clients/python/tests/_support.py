@@ -64,6 +64,8 @@ class Server:
             env.update({f"SGNAV__{k}": v for k, v in self.config.items()})
             env["SGNAV__SERVER__LISTEN"] = f"127.0.0.1:{self.port}"
             env.setdefault("SGNAV__LOG__FILTER", "warn")
+            # The default durable store, in a directory of this server's own.
+            env.setdefault("SGNAV__STORAGE__URL", f"sqlite://{tempfile.mkdtemp(prefix='sgnav-data-')}/sgnav.db")
             self.proc = subprocess.Popen(
                 [str(binary), "serve"], env=env, stdout=self._log, stderr=subprocess.STDOUT
             )

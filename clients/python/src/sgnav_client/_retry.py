@@ -6,6 +6,8 @@ What is retried, and why it is safe:
   the server refused before doing any work. The wait is the server's ``Retry-After``
   (``default_retry_after_s`` when none came, as for in-band gRPC problems), capped at
   ``max_retry_after_s``.
+* ``storage-unavailable`` (HTTP 503): the server's store did not take the record, so
+  nothing was acknowledged and the same request is repeated, with the same wait.
 * :class:`~sgnav_client.errors.SgnavConnectionError` with ``retryable`` set, for
   requests that may be repeated: frames (a re-sent ``seq`` is answered with the same
   decision), reads and deletes. Session creation is not repeated after a lost
@@ -22,7 +24,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
-from .errors import SessionBusyError, SgnavConnectionError, SgnavError, TooManySessionsError
+from .errors import (
+    SessionBusyError,
+    SgnavConnectionError,
+    SgnavError,
+    StorageUnavailableError,
+    TooManySessionsError,
+)
 
 T = TypeVar("T")
 
@@ -77,7 +85,7 @@ def run(
     while True:
         try:
             return call()
-        except (SessionBusyError, TooManySessionsError) as e:
+        except (SessionBusyError, TooManySessionsError, StorageUnavailableError) as e:
             if attempt >= policy.max_attempts:
                 raise
             given = e.retry_after_s if e.retry_after_s is not None else policy.default_retry_after_s

@@ -150,6 +150,13 @@ class DrainingError(ProblemError):
     slug = "draining"
 
 
+class StorageUnavailableError(ProblemError):
+    """503 ``storage-unavailable``: the server's session store did not take the record;
+    nothing was acknowledged, so the same request is retried (honouring ``Retry-After``)."""
+
+    slug = "storage-unavailable"
+
+
 _BY_SLUG: dict[str, type[ProblemError]] = {
     cls.slug: cls
     for cls in (
@@ -166,6 +173,7 @@ _BY_SLUG: dict[str, type[ProblemError]] = {
         SessionFailedError,
         InternalServerError,
         DrainingError,
+        StorageUnavailableError,
     )
 }
 
@@ -185,6 +193,7 @@ SLUG_STATUS: dict[str, tuple[int, str]] = {
     "session-failed": (500, "Session failed"),
     "internal": (500, "Internal error"),
     "draining": (503, "Server draining"),
+    "storage-unavailable": (503, "Storage unavailable"),
 }
 
 

@@ -18,6 +18,18 @@ const BASE64: GeneralPurpose = GeneralPurpose::new(
     GeneralPurposeConfig::new().with_decode_padding_mode(DecodePaddingMode::Indifferent),
 );
 
+impl ImageData {
+    /// The payload as bytes, base64 decoded with the same rules validation uses (so a
+    /// frame that passed validation converts without error), with no size limit: for
+    /// callers that keep an already validated frame, such as the session store.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, base64::DecodeError> {
+        match self {
+            ImageData::Bytes(bytes) => Ok(bytes.clone()),
+            ImageData::Base64(text) => BASE64.decode(text.trim()),
+        }
+    }
+}
+
 const PNG_SIGNATURE: [u8; 8] = [137, 80, 78, 71, 13, 10, 26, 10];
 
 /// Where in the frame an image's pieces live, so errors point at the right field.

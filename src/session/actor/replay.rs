@@ -1,0 +1,86 @@
+//! Restoring a session from the store: its stored frames run through the actor's own
+//! pipeline, in order, before it takes any request.
+
+use super::{Actor, SessionState};
+use sgnav_client::wire::Decision;
+use std::sync::Arc;
+use std::time::Instant;
+use tokio_util::sync::CancellationToken;
+
+/// Decisions equal but for their timings, which no replay reproduces.
+pub(super) fn same_decision(a: &Decision, b: &Decision) -> bool {
+    let mut a = a.clone();
+    a.timings_ms = b.timings_ms;
+    a == *b
+}
+
+impl Actor {
+    /// Rebuilds a restored session: every stored frame goes through the same pipeline as
+    /// live, and the stored decision (the one acknowledged) is what is kept, so a robot
+    /// re-sending its last frame gets the same bytes. A replayed decision that differs
+    /// from the stored one is counted and logged: it means the configuration or the build
+    /// changed under the session.
+    pub(super) async fn replay_restored(
+        &mut self,
+        cancel: &CancellationToken,
+        shutdown: &CancellationToken,
+    ) {
+        let frames = std::mem::take(&mut self.restore);
+        let started = Instant::now();
+        let intrinsics = self.spec.intrinsics();
+        let mut diverged = 0u64;
+        let count = frames.len();
+        for stored in frames {
+            let decoded = stored
+                .raw_frame()
+                .map_err(|e| e.to_string())
+                .and_then(|raw| {
+                    sgnav_core::perception::decode_frame(&raw, &intrinsics, &self.limits)
+                        .map_err(|e| e.to_string())
+                });
+            let stored_decision = stored.decision().map_err(|e| e.to_string());
+            let (frame, stored_decision) = match (decoded, stored_decision) {
+                (Ok(f), Ok(d)) => (f, d),
+                (Err(e), _) | (_, Err(e)) => {
+                    self.fail_restore(stored.seq, &e);
+                    return;
+                }
+            };
+            let Ok((computed, place)) = self.compute(&frame, cancel, shutdown).await else {
+                // `compute` marked the session failed.
+                return;
+            };
+            if !same_decision(&computed, &stored_decision.decision) {
+                diverged += 1;
+                if diverged == 1 {
+                    tracing::warn!(
+                        session_id = %self.id,
+                        seq = stored.seq,
+                        "restored session: the replayed decision differs from the stored one"
+                    );
+                }
+            }
+            self.publish(Arc::new(stored_decision.decision), place, false);
+            tokio::task::yield_now().await;
+        }
+        self.metrics.restored_sessions.inc();
+        self.metrics.restore_divergences.inc_by(diverged);
+        tracing::info!(
+            session_id = %self.id,
+            frames = count,
+            diverged,
+            restore_ms = started.elapsed().as_secs_f64() * 1000.0,
+            "session restored from the store"
+        );
+    }
+
+    fn fail_restore(&mut self, seq: u64, error: &str) {
+        let reason = format!("cannot restore from the store at seq {seq}: {error}");
+        tracing::error!(session_id = %self.id, %reason, "restore failed");
+        self.failed = Some(reason.clone());
+        self.info.send_modify(|i| {
+            i.state = SessionState::Failed;
+            i.error = Some(reason.clone());
+        });
+    }
+}

@@ -1,0 +1,426 @@
+//! Durable sessions: every acknowledged frame, with the decision it got, in SQLite (the
+//! embedded default) or PostgreSQL (clusters), behind one interface.
+//!
+//! The contract the rest of the service relies on:
+//! - a session's row is durable before `POST /v1/sessions` answers 201;
+//! - a frame's record (the frame as the wire protobuf, and its decision) is durable before
+//!   the decision is sent; writes from every session go through one writer task that
+//!   commits whatever has queued in one transaction, so one fsync covers many frames
+//!   ([`writer`]);
+//! - a session is rebuilt by replaying its frames through the same deterministic pipeline
+//!   (`session::actor`), so the store holds inputs and outputs, never the navigator's
+//!   internal state.
+//!
+//! Both backends run through sqlx's `Any` driver with plain SQL (no compile-time query
+//! checks, so building needs no database). The schema is versioned ([`schema`]) and
+//! migrated at start-up.
+
+mod records;
+mod schema;
+mod writer;
+
+pub use records::{FrameRecord, SessionRecord, StoredFrame, StoredSession, encode_frame};
+
+use prometheus_client::metrics::counter::Counter;
+use serde::{Deserialize, Serialize};
+use sqlx::any::{AnyPoolOptions, install_default_drivers};
+use sqlx::{AnyPool, Row};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::{mpsc, oneshot};
+
+/// `[storage]` in the configuration.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct StorageConfig {
+    /// `sqlite://PATH` (the file and its directory are created), `postgres://...`, or
+    /// `none`: sessions live in memory only and are lost on restart.
+    pub url: String,
+    /// After the first write of a group arrives, how long the writer waits for more before
+    /// it commits (0: commit whatever has queued, at once).
+    pub commit_window_ms: u64,
+    /// Most records in one commit.
+    pub max_batch: usize,
+    /// How long a closed session's records are kept, seconds (0: deleted when it closes).
+    pub retention_closed_s: f64,
+    /// Connections in the read and write pool.
+    pub max_connections: u32,
+}
+
+impl Default for StorageConfig {
+    fn default() -> Self {
+        Self {
+            url: "sqlite://./sgnav-data/sgnav.db".to_string(),
+            commit_window_ms: 2,
+            max_batch: 512,
+            retention_closed_s: 7.0 * 24.0 * 3600.0,
+            max_connections: 4,
+        }
+    }
+}
+
+impl StorageConfig {
+    pub fn enabled(&self) -> bool {
+        self.url != "none"
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.enabled()
+            && !(self.url.starts_with("sqlite:")
+                || self.url.starts_with("postgres://")
+                || self.url.starts_with("postgresql://"))
+        {
+            return Err(format!(
+                "storage.url must be `none`, `sqlite://PATH` or `postgres://...`, not `{}`",
+                self.url
+            ));
+        }
+        if self.max_batch == 0 || self.max_connections == 0 {
+            return Err("storage.max_batch and storage.max_connections must be at least 1".into());
+        }
+        if !self.retention_closed_s.is_finite() || self.retention_closed_s < 0.0 {
+            return Err("storage.retention_closed_s must be 0 or more".into());
+        }
+        Ok(())
+    }
+}
+
+/// What the storage layer can fail with; the API answers 503 `storage-unavailable` with
+/// `Retry-After` for every one of them (the frame was not acknowledged, so re-sending it
+/// is safe).
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum StorageError {
+    #[error("storage: {0}")]
+    Database(String),
+    #[error("storage: the writer has stopped")]
+    WriterGone,
+    #[error("storage: a stored record is corrupt: {0}")]
+    Corrupt(String),
+    #[error("storage: {0}")]
+    Config(String),
+}
+
+impl From<sqlx::Error> for StorageError {
+    fn from(e: sqlx::Error) -> Self {
+        Self::Database(e.to_string())
+    }
+}
+
+/// Which engine is behind the URL; the few statements that differ are chosen by it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    Sqlite,
+    Postgres,
+}
+
+impl Backend {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Sqlite => "sqlite",
+            Self::Postgres => "postgres",
+        }
+    }
+}
+
+/// The writer's counts, as the `sgnav_storage_*` families of `/metrics` (cheap to clone:
+/// each counter is shared).
+#[derive(Debug, Clone, Default)]
+pub struct StorageStats {
+    pub commits: Counter,
+    pub records: Counter,
+    pub frame_bytes: Counter,
+    pub frames: Counter,
+    pub commit_failures: Counter,
+}
+
+impl StorageStats {
+    pub fn register(&self, registry: &mut prometheus_client::registry::Registry) {
+        registry.register(
+            "storage_commits",
+            "Store transactions committed (one fsync each)",
+            self.commits.clone(),
+        );
+        registry.register(
+            "storage_records",
+            "Records committed (sessions, frames, closes)",
+            self.records.clone(),
+        );
+        registry.register(
+            "storage_frames",
+            "Frame records committed",
+            self.frames.clone(),
+        );
+        registry.register(
+            "storage_frame_bytes",
+            "Bytes of frame records committed (compressed frame and decision)",
+            self.frame_bytes.clone(),
+        );
+        registry.register(
+            "storage_commit_failures",
+            "Store transactions that failed (every write in them was refused)",
+            self.commit_failures.clone(),
+        );
+    }
+}
+
+/// A snapshot of [`StorageStats`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StatsSnapshot {
+    pub commits: u64,
+    pub records: u64,
+    pub frames: u64,
+    pub frame_bytes: u64,
+    pub commit_failures: u64,
+}
+
+/// Cheap to clone; one per service, shared by every actor.
+#[derive(Clone)]
+pub struct Storage {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    pool: AnyPool,
+    backend: Backend,
+    writes: mpsc::Sender<writer::Write>,
+    stats: StorageStats,
+    retention_closed_s: f64,
+}
+
+/// The SQLite file a `sqlite://` URL names (none for in-memory databases).
+fn sqlite_path(url: &str) -> Option<std::path::PathBuf> {
+    let rest = url
+        .strip_prefix("sqlite://")
+        .or_else(|| url.strip_prefix("sqlite:"))?;
+    let path = rest.split('?').next().unwrap_or(rest);
+    if path.is_empty() || path.starts_with(":memory:") {
+        return None;
+    }
+    Some(std::path::PathBuf::from(path))
+}
+
+impl Storage {
+    /// Connects, migrates the schema and starts the writer, which counts into `stats`;
+    /// `None` when `storage.url` is `none`.
+    pub async fn open(
+        cfg: &StorageConfig,
+        stats: StorageStats,
+    ) -> Result<Option<Self>, StorageError> {
+        if !cfg.enabled() {
+            return Ok(None);
+        }
+        cfg.validate().map_err(StorageError::Config)?;
+        install_default_drivers();
+        let backend = if cfg.url.starts_with("sqlite:") {
+            Backend::Sqlite
+        } else {
+            Backend::Postgres
+        };
+        let mut url = cfg.url.clone();
+        if backend == Backend::Sqlite {
+            if let Some(path) = sqlite_path(&url)
+                && let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
+            {
+                std::fs::create_dir_all(dir).map_err(|e| {
+                    StorageError::Config(format!("cannot create {}: {e}", dir.display()))
+                })?;
+            }
+            if !url.contains("mode=") {
+                url.push_str(if url.contains('?') {
+                    "&mode=rwc"
+                } else {
+                    "?mode=rwc"
+                });
+            }
+        }
+        let pool = AnyPoolOptions::new()
+            .max_connections(cfg.max_connections)
+            .acquire_timeout(Duration::from_secs(10))
+            .after_connect(move |conn, _meta| {
+                Box::pin(async move {
+                    if backend == Backend::Sqlite {
+                        // WAL: readers never block the writer. FULL: a commit is on disk
+                        // (the WAL is fsynced) before it returns, which the ack relies on.
+                        for pragma in [
+                            "PRAGMA journal_mode = WAL",
+                            "PRAGMA synchronous = FULL",
+                            "PRAGMA busy_timeout = 5000",
+                            "PRAGMA foreign_keys = ON",
+                        ] {
+                            sqlx::query(pragma).execute(&mut *conn).await?;
+                        }
+                    }
+                    Ok(())
+                })
+            })
+            .connect(&url)
+            .await?;
+        schema::migrate(&pool, backend).await?;
+        let writes = writer::start(
+            pool.clone(),
+            backend,
+            writer::Params {
+                window: Duration::from_millis(cfg.commit_window_ms),
+                max_batch: cfg.max_batch,
+            },
+            stats.clone(),
+        );
+        tracing::info!(
+            backend = backend.as_str(),
+            "storage ready: sessions are durable"
+        );
+        Ok(Some(Self {
+            inner: Arc::new(Inner {
+                pool,
+                backend,
+                writes,
+                stats,
+                retention_closed_s: cfg.retention_closed_s,
+            }),
+        }))
+    }
+
+    pub fn backend(&self) -> Backend {
+        self.inner.backend
+    }
+
+    pub fn stats(&self) -> StatsSnapshot {
+        let s = &self.inner.stats;
+        StatsSnapshot {
+            commits: s.commits.get(),
+            records: s.records.get(),
+            frames: s.frames.get(),
+            frame_bytes: s.frame_bytes.get(),
+            commit_failures: s.commit_failures.get(),
+        }
+    }
+
+    async fn write(&self, op: writer::Op) -> Result<(), StorageError> {
+        let (reply, done) = oneshot::channel();
+        self.inner
+            .writes
+            .send(writer::Write { op, reply })
+            .await
+            .map_err(|_| StorageError::WriterGone)?;
+        done.await.map_err(|_| StorageError::WriterGone)?
+    }
+
+    /// Durable when it returns `Ok`.
+    pub async fn create_session(&self, rec: SessionRecord) -> Result<(), StorageError> {
+        self.write(writer::Op::CreateSession(rec)).await
+    }
+
+    /// Durable when it returns `Ok`; writing the same `(session, seq)` again is a no-op.
+    pub async fn append_frame(&self, rec: FrameRecord) -> Result<(), StorageError> {
+        self.write(writer::Op::AppendFrame(rec)).await
+    }
+
+    /// Marks the session closed (it is not restored again) and keeps its final state.
+    pub async fn close_session(
+        &self,
+        id: &str,
+        final_info_json: String,
+        closed_at_s: f64,
+        reason: &str,
+    ) -> Result<(), StorageError> {
+        self.write(writer::Op::CloseSession {
+            id: id.to_string(),
+            final_info_json,
+            closed_at_s,
+            reason: reason.to_string(),
+        })
+        .await
+    }
+
+    /// The session's row, if the store has it.
+    pub async fn session(&self, id: &str) -> Result<Option<StoredSession>, StorageError> {
+        let row = sqlx::query(
+            "SELECT id, request, created_at_s, closed_at_s, close_reason, final_info \
+             FROM sessions WHERE id = $1",
+        )
+        .bind(id)
+        .fetch_optional(&self.inner.pool)
+        .await?;
+        row.map(|r| records::session_from_row(&r)).transpose()
+    }
+
+    /// Frames with `seq > after_seq`, in order, at most `limit`.
+    pub async fn frames(
+        &self,
+        id: &str,
+        after_seq: Option<u64>,
+        limit: usize,
+    ) -> Result<Vec<StoredFrame>, StorageError> {
+        let after = match after_seq {
+            Some(s) => i64::try_from(s).unwrap_or(i64::MAX),
+            None => -1,
+        };
+        let limit = i64::try_from(limit).unwrap_or(i64::MAX);
+        let rows = sqlx::query(
+            "SELECT seq, step, stored_at_s, frame, decision FROM frames \
+             WHERE session_id = $1 AND seq > $2 ORDER BY seq LIMIT $3",
+        )
+        .bind(id)
+        .bind(after)
+        .bind(limit)
+        .fetch_all(&self.inner.pool)
+        .await?;
+        rows.iter().map(records::frame_from_row).collect()
+    }
+
+    /// Every frame of the session, in order (what a restore replays).
+    pub async fn all_frames(&self, id: &str) -> Result<Vec<StoredFrame>, StorageError> {
+        const PAGE: usize = 1000;
+        let mut out: Vec<StoredFrame> = Vec::new();
+        loop {
+            let after = out.last().map(|f| f.seq);
+            let page = self.frames(id, after, PAGE).await?;
+            let done = page.len() < PAGE;
+            out.extend(page);
+            if done {
+                return Ok(out);
+            }
+        }
+    }
+
+    /// Sessions not closed, oldest first: the ones a restart can restore.
+    pub async fn open_session_ids(&self) -> Result<Vec<String>, StorageError> {
+        let rows =
+            sqlx::query("SELECT id FROM sessions WHERE closed_at_s IS NULL ORDER BY created_at_s")
+                .fetch_all(&self.inner.pool)
+                .await?;
+        rows.iter()
+            .map(|r| r.try_get::<String, _>(0).map_err(StorageError::from))
+            .collect()
+    }
+
+    /// `/readyz`: the database answers.
+    pub async fn health(&self) -> Result<(), StorageError> {
+        sqlx::query("SELECT 1").execute(&self.inner.pool).await?;
+        Ok(())
+    }
+
+    /// Deletes the sessions (and their frames) closed longer ago than the retention.
+    pub async fn sweep(&self, now_s: f64) -> Result<(), StorageError> {
+        let cutoff = now_s - self.inner.retention_closed_s;
+        self.write(writer::Op::Sweep { cutoff_s: cutoff }).await
+    }
+
+    /// Bytes the store holds for one session's frames (frame and decision columns).
+    pub async fn session_bytes(&self, id: &str) -> Result<u64, StorageError> {
+        let sql = match self.inner.backend {
+            Backend::Sqlite => {
+                "SELECT COALESCE(SUM(LENGTH(frame) + LENGTH(decision)), 0) FROM frames WHERE session_id = $1"
+            }
+            Backend::Postgres => {
+                "SELECT COALESCE(SUM(OCTET_LENGTH(frame) + OCTET_LENGTH(decision)), 0)::BIGINT FROM frames WHERE session_id = $1"
+            }
+        };
+        let row = sqlx::query(sql)
+            .bind(id)
+            .fetch_one(&self.inner.pool)
+            .await?;
+        let n: i64 = row.try_get(0)?;
+        Ok(u64::try_from(n).unwrap_or(0))
+    }
+}

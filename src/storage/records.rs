@@ -1,0 +1,162 @@
+//! What one row holds, and how rows become typed records. Frames are kept as the wire
+//! protobuf `Frame` (images still encoded as the robot sent them) and decisions as their
+//! JSON, both zstd-compressed: the store holds what crossed the wire, so it stays readable
+//! by any later release that speaks the same contract.
+
+use super::StorageError;
+use prost::Message;
+use sgnav_client::pb;
+use sgnav_client::wire::{DecisionRecord, SessionInfo};
+use sgnav_core::perception::RawFrame;
+use sqlx::Row;
+use sqlx::any::AnyRow;
+
+/// zstd level: fast, and frames are mostly already-compressed images.
+const ZSTD_LEVEL: i32 = 1;
+/// Largest decompressed record accepted (a frame is bounded by the body limit well below it).
+const MAX_RECORD_BYTES: usize = 256 * 1024 * 1024;
+
+/// A new session's row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionRecord {
+    pub id: String,
+    /// The `POST /v1/sessions` body as JSON: the session is rebuilt from it and the
+    /// configuration.
+    pub request_json: String,
+    pub created_at_s: f64,
+}
+
+/// One acknowledged frame and its decision, compressed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRecord {
+    pub session_id: String,
+    pub seq: i64,
+    pub step: i64,
+    pub stored_at_s: f64,
+    pub frame_zstd: Vec<u8>,
+    pub decision_zstd: Vec<u8>,
+}
+
+impl FrameRecord {
+    /// Compresses `frame_pb` (see [`encode_frame`]) and the decision, as the history
+    /// pages it, into a record.
+    pub fn new(
+        session_id: &str,
+        frame_pb: &[u8],
+        decision: &DecisionRecord,
+        stored_at_s: f64,
+    ) -> Result<Self, StorageError> {
+        let d = &decision.decision;
+        let seq = i64::try_from(d.seq)
+            .map_err(|_| StorageError::Corrupt(format!("seq {} is above 2^63 - 1", d.seq)))?;
+        let step = i64::try_from(d.step).unwrap_or(i64::MAX);
+        let json = serde_json::to_vec(decision)
+            .map_err(|e| StorageError::Corrupt(format!("decision to JSON: {e}")))?;
+        Ok(Self {
+            session_id: session_id.to_string(),
+            seq,
+            step,
+            stored_at_s,
+            frame_zstd: compress(frame_pb)?,
+            decision_zstd: compress(&json)?,
+        })
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.frame_zstd.len() + self.decision_zstd.len()
+    }
+}
+
+/// A session's row as read back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredSession {
+    pub id: String,
+    pub request_json: String,
+    pub created_at_s: f64,
+    pub closed_at_s: Option<f64>,
+    pub close_reason: Option<String>,
+    pub final_info: Option<SessionInfo>,
+}
+
+/// A frame's row as read back, still compressed (decoded on use).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredFrame {
+    pub seq: u64,
+    pub step: u64,
+    pub stored_at_s: f64,
+    pub frame_zstd: Vec<u8>,
+    pub decision_zstd: Vec<u8>,
+}
+
+impl StoredFrame {
+    /// The frame as the robot sent it.
+    pub fn raw_frame(&self) -> Result<RawFrame, StorageError> {
+        let bytes = decompress(&self.frame_zstd)?;
+        let msg = pb::Frame::decode(bytes.as_slice())
+            .map_err(|e| StorageError::Corrupt(format!("frame seq {}: {e}", self.seq)))?;
+        Ok(crate::contract::raw_frame(msg))
+    }
+
+    /// The decision that was acknowledged for it, with where the agent was.
+    pub fn decision(&self) -> Result<DecisionRecord, StorageError> {
+        let bytes = decompress(&self.decision_zstd)?;
+        serde_json::from_slice(&bytes)
+            .map_err(|e| StorageError::Corrupt(format!("decision seq {}: {e}", self.seq)))
+    }
+}
+
+/// The frame as protobuf bytes, images as bytes (base64 from JSON already decoded by the
+/// validation that accepted the frame).
+pub fn encode_frame(raw: &RawFrame) -> Result<Vec<u8>, StorageError> {
+    let msg = crate::contract::raw_frame_to_pb(raw)
+        .map_err(|e| StorageError::Corrupt(format!("frame seq {}: {e}", raw.seq)))?;
+    Ok(msg.encode_to_vec())
+}
+
+pub fn compress(bytes: &[u8]) -> Result<Vec<u8>, StorageError> {
+    zstd::bulk::compress(bytes, ZSTD_LEVEL).map_err(|e| StorageError::Corrupt(format!("zstd: {e}")))
+}
+
+pub fn decompress(bytes: &[u8]) -> Result<Vec<u8>, StorageError> {
+    zstd::stream::decode_all(bytes)
+        .map_err(|e| StorageError::Corrupt(format!("zstd: {e}")))
+        .and_then(|v| {
+            if v.len() > MAX_RECORD_BYTES {
+                Err(StorageError::Corrupt("record larger than any frame".into()))
+            } else {
+                Ok(v)
+            }
+        })
+}
+
+fn to_u64(v: i64, what: &str) -> Result<u64, StorageError> {
+    u64::try_from(v).map_err(|_| StorageError::Corrupt(format!("negative {what}: {v}")))
+}
+
+pub(super) fn session_from_row(r: &AnyRow) -> Result<StoredSession, StorageError> {
+    let final_info: Option<String> = r.try_get("final_info")?;
+    let final_info = final_info
+        .map(|text| {
+            serde_json::from_str::<SessionInfo>(&text)
+                .map_err(|e| StorageError::Corrupt(format!("final session info: {e}")))
+        })
+        .transpose()?;
+    Ok(StoredSession {
+        id: r.try_get("id")?,
+        request_json: r.try_get("request")?,
+        created_at_s: r.try_get("created_at_s")?,
+        closed_at_s: r.try_get("closed_at_s")?,
+        close_reason: r.try_get("close_reason")?,
+        final_info,
+    })
+}
+
+pub(super) fn frame_from_row(r: &AnyRow) -> Result<StoredFrame, StorageError> {
+    Ok(StoredFrame {
+        seq: to_u64(r.try_get("seq")?, "seq")?,
+        step: to_u64(r.try_get("step")?, "step")?,
+        stored_at_s: r.try_get("stored_at_s")?,
+        frame_zstd: r.try_get("frame")?,
+        decision_zstd: r.try_get("decision")?,
+    })
+}

@@ -1,0 +1,515 @@
+//! Durable sessions against a real SQLite file: a restart restores every open session by
+//! replaying its stored frames, a robot re-sending its last frame gets the same bytes, the
+//! run goes on exactly as an uninterrupted one, and closed sessions stay readable. The
+//! crash test kills the real binary with SIGKILL at random moments while 20 robots stream
+//! frames, and checks that no acknowledged frame is lost and every decision stream equals
+//! an uninterrupted reference run.
+
+// Test code: a failed expectation is the test failing.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use common::world::{Robot, Room};
+use common::{TestServer, bed_session_body, camera, frame_json, open_session};
+use rand::{Rng, SeedableRng};
+use serde_json::Value;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+/// A fresh SQLite URL in the temp directory, unique to this test process and `name`.
+fn sqlite_url(name: &str) -> (String, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("sgnav-storage-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("sgnav.db");
+    (format!("sqlite://{}", path.display()), dir)
+}
+
+/// The decision without what no replay reproduces (its timings).
+fn comparable(mut d: Value) -> Value {
+    if let Some(o) = d.as_object_mut() {
+        o.remove("timings_ms");
+    }
+    d
+}
+
+async fn post(
+    client: &reqwest::Client,
+    server: &TestServer,
+    id: &str,
+    body: &Value,
+) -> (u16, String) {
+    let resp = client
+        .post(server.url(&format!("/v1/sessions/{id}/frames")))
+        .json(body)
+        .send()
+        .await
+        .expect("post frame");
+    let status = resp.status().as_u16();
+    (status, resp.text().await.expect("body"))
+}
+
+/// Drives `robot` for frames `from..to` (closed loop), returning each decision's body.
+async fn drive_range(
+    client: &reqwest::Client,
+    server: &TestServer,
+    id: &str,
+    room: &Room,
+    robot: &mut Robot,
+    from: u64,
+    to: u64,
+) -> Vec<String> {
+    let mut out = Vec::new();
+    for seq in from..to {
+        let body = frame_json(seq, robot, room, &camera());
+        let (status, text) = post(client, server, id, &body).await;
+        assert_eq!(status, 200, "frame {seq}: {text}");
+        let d: Value = serde_json::from_str(&text).expect("decision json");
+        robot.apply(d["action"].as_str().expect("action"), room);
+        out.push(text);
+    }
+    out
+}
+
+/// The PostgreSQL the test command started (`scripts/postgres.sh`), if any. Without it the
+/// PostgreSQL cases are skipped with a note, unless `SGNAV_REQUIRE_POSTGRES` is set (the
+/// test command sets it, so there they cannot be skipped).
+fn postgres_url() -> Option<String> {
+    match std::env::var("SGNAV_TEST_POSTGRES_URL") {
+        Ok(url) if !url.is_empty() => Some(url),
+        _ => {
+            assert!(
+                std::env::var_os("SGNAV_REQUIRE_POSTGRES").is_none(),
+                "SGNAV_REQUIRE_POSTGRES is set but SGNAV_TEST_POSTGRES_URL is not"
+            );
+            eprintln!("SGNAV_TEST_POSTGRES_URL not set: PostgreSQL case skipped");
+            None
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_restores_the_session_and_a_resent_frame_gets_the_same_bytes() {
+    let (url, dir) = sqlite_url("restart");
+    restart_case(url).await;
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_a_restart_restores_the_session_and_a_resent_frame_gets_the_same_bytes() {
+    if let Some(url) = postgres_url() {
+        restart_case(url).await;
+    }
+}
+
+async fn restart_case(url: String) {
+    let room = Room::simple();
+    let client = reqwest::Client::new();
+    let body = bed_session_body("sgnav", 200);
+    let start = || Robot::new([1.0, 1.0], 0.3);
+
+    // Reference: the same frames, memory only, never interrupted.
+    let reference = TestServer::start(|_| {}).await;
+    let ref_id = open_session(&client, &reference, &body).await["session_id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    let mut robot = start();
+    let ref_run = drive_range(&client, &reference, &ref_id, &room, &mut robot, 0, 24).await;
+    reference.stop().await.expect("stop reference");
+
+    let with_store = |url: String| move |c: &mut sgnav::config::Config| c.storage.url = url;
+    let first = TestServer::start(with_store(url.clone())).await;
+    let id = open_session(&client, &first, &body).await["session_id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    let mut robot = start();
+    let before = drive_range(&client, &first, &id, &room, &mut robot, 0, 12).await;
+    // The robot's pose for frame 11, to re-send that frame after the restart.
+    let mut replay_robot = start();
+    for d in &before[..11] {
+        let d: Value = serde_json::from_str(d).expect("json");
+        replay_robot.apply(d["action"].as_str().expect("action"), &room);
+    }
+    first.stop().await.expect("stop first");
+
+    let second = TestServer::start(with_store(url.clone())).await;
+    let resent = frame_json(11, &replay_robot, &room, &camera());
+    let (status, text) = post(&client, &second, &id, &resent).await;
+    assert_eq!(status, 200, "re-sent frame after restart: {text}");
+    assert_eq!(
+        text, before[11],
+        "the re-sent frame gets the stored decision, byte for byte"
+    );
+    let info = second.get_json(&format!("/v1/sessions/{id}")).await;
+    assert_eq!(info["last_seq"], 11);
+    assert_eq!(info["frames"], 12);
+    let after = drive_range(&client, &second, &id, &room, &mut robot, 12, 24).await;
+
+    let run: Vec<Value> = before
+        .iter()
+        .chain(after.iter())
+        .map(|t| comparable(serde_json::from_str(t).expect("json")))
+        .collect();
+    let expected: Vec<Value> = ref_run
+        .iter()
+        .map(|t| comparable(serde_json::from_str(t).expect("json")))
+        .collect();
+    assert_eq!(run, expected, "restored run equals the uninterrupted one");
+    let metrics = second.get_text("/metrics").await;
+    assert_eq!(
+        common::metric(&metrics, "sgnav_restored_sessions_total"),
+        Some(1.0)
+    );
+    assert_eq!(
+        common::metric(&metrics, "sgnav_restore_divergences_total"),
+        Some(0.0)
+    );
+
+    // Closed sessions stay readable as history after another restart.
+    let resp = client
+        .delete(second.url(&format!("/v1/sessions/{id}")))
+        .send()
+        .await
+        .expect("delete");
+    assert_eq!(resp.status(), 204);
+    common::eventually("the session is closed in the store", || {
+        let url = url.clone();
+        let id = id.clone();
+        async move {
+            let Ok(Some(storage)) = sgnav::storage::Storage::open(
+                &sgnav::storage::StorageConfig {
+                    url,
+                    ..Default::default()
+                },
+                Default::default(),
+            )
+            .await
+            else {
+                return false;
+            };
+            matches!(storage.session(&id).await, Ok(Some(s)) if s.closed_at_s.is_some())
+        }
+    })
+    .await;
+    second.stop().await.expect("stop second");
+    let third = TestServer::start(with_store(url.clone())).await;
+    let page = third
+        .get_json(&format!("/v1/sessions/{id}/decisions?limit=10"))
+        .await;
+    assert_eq!(page["session"]["state"], "closed");
+    assert_eq!(page["session"]["close_reason"], "deleted");
+    assert_eq!(page["decisions"].as_array().map(Vec::len), Some(10));
+    assert_eq!(page["next_after_seq"], 9);
+    let rest = third
+        .get_json(&format!(
+            "/v1/sessions/{id}/decisions?after_seq=9&limit=100"
+        ))
+        .await;
+    let seqs: Vec<u64> = rest["decisions"]
+        .as_array()
+        .expect("decisions")
+        .iter()
+        .filter_map(|d| d["decision"]["seq"].as_u64())
+        .collect();
+    assert_eq!(seqs, (10..24).collect::<Vec<u64>>());
+    let resp = client
+        .get(third.url(&format!("/v1/sessions/{id}")))
+        .send()
+        .await
+        .expect("get");
+    assert_eq!(resp.status(), 404, "a closed session is history, not live");
+    third.stop().await.expect("stop third");
+}
+
+/// The server binary, started on `port` with the store at `url`.
+fn spawn_server(port: u16, url: &str) -> tokio::process::Child {
+    tokio::process::Command::new(env!("CARGO_BIN_EXE_sgnav"))
+        .args(["serve", "--listen", &format!("127.0.0.1:{port}")])
+        .env("SGNAV__STORAGE__URL", url)
+        .env("SGNAV__LOG__FILTER", "warn")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .kill_on_drop(true)
+        .spawn()
+        .expect("spawn sgnav")
+}
+
+/// Waits until the server answers `/healthz` (bounded: the binary starts in well under the
+/// bound on any machine this runs on).
+async fn wait_ready(client: &reqwest::Client, base: &str) {
+    for _ in 0..600 {
+        if let Ok(r) = client.get(format!("{base}/healthz")).send().await
+            && r.status().is_success()
+        {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+    panic!("the server did not become ready");
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("free port")
+}
+
+const CRASH_SESSIONS: usize = 20;
+const CRASH_FRAMES: u64 = 24;
+const MIN_KILLS: usize = 20;
+
+fn crash_robot(i: usize) -> Robot {
+    let x = 0.8 + 0.15 * (i % 5) as f32;
+    let y = 0.8 + 0.2 * (i / 5) as f32;
+    Robot::new([x, y], 0.4 * i as f32)
+}
+
+/// One robot against a server that may vanish at any moment: a frame is re-sent until it
+/// is answered 200 (connection errors and 503 are retried), and the robot moves only on an
+/// acknowledged decision.
+async fn crash_client(
+    base: String,
+    id: String,
+    i: usize,
+    room: Room,
+    acks: Arc<AtomicU64>,
+) -> Vec<String> {
+    let client = reqwest::Client::builder()
+        .timeout(Duration::from_secs(20))
+        .build()
+        .expect("client");
+    let mut robot = crash_robot(i);
+    let mut out = Vec::new();
+    for seq in 0..CRASH_FRAMES {
+        let body = frame_json(seq, &robot, &room, &camera());
+        let mut attempts = 0;
+        let text = loop {
+            attempts += 1;
+            assert!(
+                attempts < 2000,
+                "session {i} frame {seq}: no answer after many retries"
+            );
+            match client
+                .post(format!("{base}/v1/sessions/{id}/frames"))
+                .json(&body)
+                .send()
+                .await
+            {
+                Ok(r) if r.status() == 200 => match r.text().await {
+                    Ok(t) => break t,
+                    Err(_) => continue,
+                },
+                Ok(r) if r.status() == 503 || r.status() == 429 => {}
+                Ok(r) => {
+                    let status = r.status();
+                    panic!(
+                        "session {i} frame {seq}: {status} {}",
+                        r.text().await.unwrap_or_default()
+                    );
+                }
+                Err(_) => {}
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        };
+        let d: Value = serde_json::from_str(&text).expect("decision json");
+        assert_eq!(d["seq"], seq);
+        robot.apply(d["action"].as_str().expect("action"), &room);
+        out.push(text);
+        acks.fetch_add(1, Ordering::SeqCst);
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigkill_at_random_moments_loses_no_acknowledged_frame() {
+    let (url, dir) = sqlite_url("crash");
+    crash_case(url).await;
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_sigkill_at_random_moments_loses_no_acknowledged_frame() {
+    if let Some(url) = postgres_url() {
+        crash_case(url).await;
+    }
+}
+
+async fn crash_case(url: String) {
+    let room = Room::simple();
+    let client = reqwest::Client::new();
+    let body = bed_session_body("sgnav", 500);
+
+    // The uninterrupted reference, in memory.
+    let reference = TestServer::start(|_| {}).await;
+    let mut expected = Vec::new();
+    for i in 0..CRASH_SESSIONS {
+        let id = open_session(&client, &reference, &body).await["session_id"]
+            .as_str()
+            .expect("id")
+            .to_string();
+        let run = crash_client(reference.base.clone(), id, i, room.clone(), Arc::default()).await;
+        expected.push(run);
+    }
+    reference.stop().await.expect("stop reference");
+
+    let port = free_port();
+    let base = format!("http://127.0.0.1:{port}");
+    let mut server = spawn_server(port, &url);
+    wait_ready(&client, &base).await;
+    let mut ids = Vec::new();
+    for _ in 0..CRASH_SESSIONS {
+        let resp = client
+            .post(format!("{base}/v1/sessions"))
+            .json(&body)
+            .send()
+            .await
+            .expect("create");
+        assert_eq!(resp.status(), 201);
+        let v: Value = resp.json().await.expect("json");
+        ids.push(v["session_id"].as_str().expect("id").to_string());
+    }
+    let acks = Arc::new(AtomicU64::new(0));
+    let clients: Vec<_> = ids
+        .iter()
+        .enumerate()
+        .map(|(i, id)| {
+            tokio::spawn(crash_client(
+                base.clone(),
+                id.clone(),
+                i,
+                room.clone(),
+                acks.clone(),
+            ))
+        })
+        .collect();
+
+    // Kill after a seeded random number (5 to 19) of acknowledged frames across all
+    // robots, so kills land mid-frame, mid-commit and mid-restore alike, and at least
+    // 480 / 19 > 20 of them happen while the robots stream.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut kills = 0usize;
+    while clients.iter().any(|c| !c.is_finished()) {
+        let target = acks.load(Ordering::SeqCst) + rng.gen_range(5..20);
+        while acks.load(Ordering::SeqCst) < target && clients.iter().any(|c| !c.is_finished()) {
+            tokio::task::yield_now().await;
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        }
+        if clients.iter().all(|c| c.is_finished()) {
+            break;
+        }
+        server.start_kill().expect("SIGKILL");
+        let _ = server.wait().await;
+        kills += 1;
+        server = spawn_server(port, &url);
+        wait_ready(&client, &base).await;
+    }
+    let streaming_kills = kills;
+    let mut runs = Vec::new();
+    for c in clients {
+        runs.push(c.await.expect("client task"));
+    }
+    // Three more kills once the robots are done, each with a check that the restarted
+    // server still has the sessions, at their last frame.
+    for _ in 0..3 {
+        server.start_kill().expect("SIGKILL");
+        let _ = server.wait().await;
+        kills += 1;
+        server = spawn_server(port, &url);
+        wait_ready(&client, &base).await;
+        let id = &ids[kills % ids.len()];
+        let info: Value = client
+            .get(format!("{base}/v1/sessions/{id}"))
+            .send()
+            .await
+            .expect("get")
+            .json()
+            .await
+            .expect("json");
+        assert_eq!(
+            info["last_seq"],
+            CRASH_FRAMES - 1,
+            "restored after kill {kills}"
+        );
+    }
+    server.start_kill().expect("SIGKILL");
+    let _ = server.wait().await;
+    eprintln!(
+        "crash test ({}): {kills} SIGKILLs, {CRASH_SESSIONS} sessions x {CRASH_FRAMES} frames",
+        url.split(':').next().unwrap_or("")
+    );
+
+    // Every acknowledged seq is in the store, with the decision that was sent.
+    let storage = sgnav::storage::Storage::open(
+        &sgnav::storage::StorageConfig {
+            url: url.clone(),
+            ..Default::default()
+        },
+        Default::default(),
+    )
+    .await
+    .expect("open store")
+    .expect("store configured");
+    for (i, id) in ids.iter().enumerate() {
+        let frames = storage.all_frames(id).await.expect("frames");
+        let seqs: Vec<u64> = frames.iter().map(|f| f.seq).collect();
+        assert_eq!(
+            seqs,
+            (0..CRASH_FRAMES).collect::<Vec<_>>(),
+            "session {i}: stored seqs"
+        );
+        for (f, sent) in frames.iter().zip(&runs[i]) {
+            let stored = f.decision().expect("stored decision");
+            let sent: Value = serde_json::from_str(sent).expect("json");
+            assert_eq!(
+                serde_json::to_value(&stored.decision).expect("json"),
+                sent,
+                "session {i} seq {}: the stored decision is the one acknowledged",
+                f.seq
+            );
+        }
+        let got: Vec<Value> = runs[i]
+            .iter()
+            .map(|t| comparable(serde_json::from_str(t).expect("json")))
+            .collect();
+        let want: Vec<Value> = expected[i]
+            .iter()
+            .map(|t| comparable(serde_json::from_str(t).expect("json")))
+            .collect();
+        assert_eq!(
+            got, want,
+            "session {i}: decisions equal the uninterrupted run"
+        );
+    }
+    assert!(
+        streaming_kills >= MIN_KILLS,
+        "{streaming_kills} kills while the robots streamed"
+    );
+}
+
+#[tokio::test]
+async fn an_unknown_storage_url_is_refused_at_start() {
+    let cfg = sgnav::storage::StorageConfig {
+        url: "mysql://nope".to_string(),
+        ..Default::default()
+    };
+    assert!(cfg.validate().is_err());
+    assert!(
+        sgnav::storage::Storage::open(&cfg, Default::default())
+            .await
+            .is_err()
+    );
+    let none = sgnav::storage::StorageConfig {
+        url: "none".to_string(),
+        ..Default::default()
+    };
+    assert!(matches!(
+        sgnav::storage::Storage::open(&none, Default::default()).await,
+        Ok(None)
+    ));
+}
