@@ -334,8 +334,12 @@ impl Config {
         if self.agent.height_m <= self.map.obstacle_min_height_m {
             bad.push("agent.height_m must be above map.obstacle_min_height_m".to_string());
         }
-        if self.agent.turn_deg >= 180.0 {
-            bad.push("agent.turn_deg must be below 180".to_string());
+        let min_turn = crate::session::spec::MIN_TURN_DEG;
+        if !(min_turn..180.0).contains(&self.agent.turn_deg) {
+            bad.push(format!(
+                "agent.turn_deg must be within [{min_turn}, 180), got {}",
+                self.agent.turn_deg
+            ));
         }
         if self.session.mailbox_capacity == 0 {
             bad.push("session.mailbox_capacity must be at least 1".to_string());

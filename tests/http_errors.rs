@@ -206,6 +206,13 @@ async fn bad_frames_get_typed_problems_and_other_sessions_keep_working() {
         "{p}"
     );
 
+    // An optional part that is present but null is malformed, not absent (API fuzzing).
+    let mut body = f.good_frame(1);
+    body["rgb"] = Value::Null;
+    let (s, p) = problem(f.post(&f.victim, &body).await).await;
+    assert_eq!((s, p["field"].as_str()), (400, Some("rgb")), "{p}");
+    f.bystander_ok(next()).await;
+
     // Unknown session: 404.
     let (s, p) = problem(f.post(&"0".repeat(32), &f.good_frame(1)).await).await;
     assert_eq!(

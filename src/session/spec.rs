@@ -71,6 +71,8 @@ pub fn normalize_label(text: &str) -> String {
 }
 
 const MAX_CAMERA_SIDE: u32 = 4096;
+/// The smallest turn a session may ask for (also the configuration's floor).
+pub const MIN_TURN_DEG: f64 = 1.0;
 
 impl SessionSpec {
     pub fn resolve(req: &CreateSessionRequest, cfg: &Config) -> Result<Self, SpecError> {
@@ -289,8 +291,16 @@ fn resolve_agent(a: Option<&AgentRequest>, cfg: &Config) -> Result<AgentSpec, Sp
     if spec.forward_step_m > 2.0 {
         return Err(invalid("agent.forward_step_m", "must be at most 2 m"));
     }
-    if spec.turn_deg >= 180.0 {
-        return Err(invalid("agent.turn_deg", "must be below 180"));
+    // The controller weighs every heading a whole number of turns away within half a
+    // circle, so a turn much below a degree makes one decision take unbounded time.
+    if !(MIN_TURN_DEG..180.0).contains(&spec.turn_deg) {
+        return Err(invalid(
+            "agent.turn_deg",
+            format!(
+                "must be within [{MIN_TURN_DEG}, 180) degrees, got {}",
+                spec.turn_deg
+            ),
+        ));
     }
     Ok(spec)
 }
@@ -389,6 +399,20 @@ mod tests {
         });
         let e = SessionSpec::resolve(&r, &Config::default()).unwrap_err();
         assert!(e.unsupported);
+        for turn_deg in [1e-300, 0.5, 180.0] {
+            let mut r = req();
+            r.agent = Some(AgentRequest {
+                turn_deg: Some(turn_deg),
+                ..Default::default()
+            });
+            assert_eq!(
+                SessionSpec::resolve(&r, &Config::default())
+                    .unwrap_err()
+                    .field,
+                "agent.turn_deg",
+                "{turn_deg}"
+            );
+        }
         let mut r = req();
         r.camera.fx = Some(500.0);
         assert_eq!(

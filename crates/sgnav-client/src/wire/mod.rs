@@ -4,6 +4,7 @@
 //! deserialise them, and `tests/contract.rs` checks them field by field against the spec,
 //! so the contract is written down once.
 
+mod de;
 mod decision;
 mod graph;
 mod history;
