@@ -39,6 +39,14 @@ paths:
           content:
             application/json:
               schema: { $ref: '#/components/schemas/Session' }
+          links:
+            GetSession: { $ref: '#/components/links/GetSession' }
+            SubmitFrame: { $ref: '#/components/links/SubmitFrame' }
+            GetGraph: { $ref: '#/components/links/GetGraph' }
+            GetMap: { $ref: '#/components/links/GetMap' }
+            ListDecisions: { $ref: '#/components/links/ListDecisions' }
+            SessionEvents: { $ref: '#/components/links/SessionEvents' }
+            DeleteSession: { $ref: '#/components/links/DeleteSession' }
         '400': { $ref: '#/components/responses/Problem' }
         '413': { $ref: '#/components/responses/Problem' }
         '422': { $ref: '#/components/responses/Problem' }
@@ -62,6 +70,7 @@ paths:
           content:
             application/json:
               schema: { $ref: '#/components/schemas/SessionList' }
+        '400': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -79,7 +88,17 @@ paths:
       operationId: deleteSession
       summary: Close a session and free its state
       responses:
-        '204': { description: Closed }
+        '204':
+          description: Closed
+          links:
+            # A closed session is gone from the live ones (404) but its history stays
+            # readable for history.recent_ttl_s.
+            SessionGone:
+              operationId: getSession
+              parameters: { id: '$request.path.id' }
+            ClosedHistory:
+              operationId: listDecisions
+              parameters: { id: '$request.path.id' }
         '404': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/frames:
     parameters:
@@ -102,6 +121,21 @@ paths:
           content:
             application/json:
               schema: { $ref: '#/components/schemas/Decision' }
+          links:
+            # The same session after this decision: its map as of this step, its history
+            # and graph, and closing it.
+            MapAtStep:
+              operationId: getMap
+              parameters: { id: '$request.path.id', step: '$response.body#/step' }
+            DecisionsSoFar:
+              operationId: listDecisions
+              parameters: { id: '$request.path.id' }
+            GraphNow:
+              operationId: getGraph
+              parameters: { id: '$request.path.id' }
+            Close:
+              operationId: deleteSession
+              parameters: { id: '$request.path.id' }
         '400': { $ref: '#/components/responses/Problem' }
         '404': { $ref: '#/components/responses/Problem' }
         '409': { $ref: '#/components/responses/Problem' }
@@ -127,7 +161,7 @@ paths:
         - name: version
           in: query
           required: false
-          schema: { type: integer, minimum: 0 }
+          schema: { type: integer, minimum: 0, maximum: 18446744073709551615 }
       responses:
         '200':
           description: Scene graph
@@ -153,7 +187,7 @@ paths:
           in: query
           required: false
           description: Only decisions with a larger seq; from the oldest kept when absent
-          schema: { type: integer, minimum: 0 }
+          schema: { type: integer, minimum: 0, maximum: 18446744073709551615 }
         - name: limit
           in: query
           required: false
@@ -186,7 +220,7 @@ paths:
           in: query
           required: false
           description: The map as it was after the decision at this step
-          schema: { type: integer, minimum: 0 }
+          schema: { type: integer, minimum: 0, maximum: 18446744073709551615 }
       responses:
         '200':
           description: PNG image
@@ -217,7 +251,7 @@ paths:
           description: Event stream
           content:
             text/event-stream:
-              schema: { type: string }
+              schema: { $ref: '#/components/schemas/SessionEvent' }
         '404': { $ref: '#/components/responses/Problem' }
   /v1/llm:
     get:
@@ -288,7 +322,7 @@ paths:
         - name: file
           in: path
           required: true
-          schema: { type: string }
+          schema: { type: string, examples: [main.js, style.css] }
       responses:
         '200':
           description: The file, with its content type
@@ -310,7 +344,7 @@ paths:
         - name: file
           in: path
           required: true
-          schema: { type: string }
+          schema: { type: string, examples: [view.js, map.js] }
       responses:
         '200':
           description: The file, with its content type
@@ -332,7 +366,7 @@ paths:
         - name: file
           in: path
           required: true
-          schema: { type: string }
+          schema: { type: string, examples: [libs.js] }
       responses:
         '200':
           description: The file, with its content type
@@ -347,6 +381,30 @@ paths:
         '304': { description: Not modified (the `If-None-Match` tag matched) }
         '404': { $ref: '#/components/responses/Problem' }
 components:
+  links:
+    # From the Session that POST /v1/sessions answers (its `session_id`) to that session's
+    # operations; the stateful API tests (scripts/test_api_fuzz.sh) follow them.
+    GetSession:
+      operationId: getSession
+      parameters: { id: '$response.body#/session_id' }
+    SubmitFrame:
+      operationId: submitFrame
+      parameters: { id: '$response.body#/session_id' }
+    GetGraph:
+      operationId: getGraph
+      parameters: { id: '$response.body#/session_id' }
+    GetMap:
+      operationId: getMap
+      parameters: { id: '$response.body#/session_id' }
+    ListDecisions:
+      operationId: listDecisions
+      parameters: { id: '$response.body#/session_id' }
+    SessionEvents:
+      operationId: sessionEvents
+      parameters: { id: '$response.body#/session_id' }
+    DeleteSession:
+      operationId: deleteSession
+      parameters: { id: '$response.body#/session_id' }
   parameters:
     SessionId:
       name: id
@@ -379,41 +437,61 @@ components:
         field: { type: string, description: JSON path of the offending field }
     Camera:
       type: object
+      additionalProperties: false
       required: [width, height]
-      description: Either `hfov_deg`, or `fx` (with optional `fy`, `cx`, `cy`; defaults fy = fx and the image centre).
+      description: |
+        Either `hfov_deg` alone, or `fx` (with optional `fy`, `cx`, `cy`; defaults fy = fx and
+        the image centre). `cx` must lie in `[0, width)` and `cy` in `[0, height)`.
       properties:
         width: { type: integer, minimum: 1, maximum: 4096 }
         height: { type: integer, minimum: 1, maximum: 4096 }
-        fx: { type: number }
-        fy: { type: number }
-        cx: { type: number }
-        cy: { type: number }
-        hfov_deg: { type: number }
+        fx: { type: number, exclusiveMinimum: 0 }
+        fy: { type: number, exclusiveMinimum: 0 }
+        cx: { type: number, minimum: 0 }
+        cy: { type: number, minimum: 0 }
+        hfov_deg: { type: number, exclusiveMinimum: 1, exclusiveMaximum: 179 }
+      oneOf:
+        - required: [fx]
+          not: { required: [hfov_deg] }
+        - required: [hfov_deg]
+          not:
+            anyOf:
+              - required: [fx]
+              - required: [fy]
+              - required: [cx]
+              - required: [cy]
     Agent:
       type: object
+      additionalProperties: false
       properties:
-        height_m: { type: number, description: 'Body height; points up to it above the floor are obstacles (default 1.5)' }
-        radius_m: { type: number, description: 'Footprint radius used to inflate obstacles (default 0.18)' }
-        forward_step_m: { type: number, description: 'Length of move_forward (default 0.25)' }
-        turn_deg: { type: number, description: 'Angle of turn_left/turn_right (default 30)' }
-        camera_height_m: { type: number, description: 'Camera height above the floor (default 0.88); the floor is pose z minus this' }
+        height_m: { type: number, exclusiveMinimum: 0, maximum: 5, description: 'Body height; points up to it above the floor are obstacles (default 1.5). Must also exceed the server''s map.obstacle_min_height_m (0.1 by default)' }
+        radius_m: { type: number, exclusiveMinimum: 0, maximum: 2, description: 'Footprint radius used to inflate obstacles (default 0.18)' }
+        forward_step_m: { type: number, exclusiveMinimum: 0, maximum: 2, description: 'Length of move_forward (default 0.25)' }
+        turn_deg: { type: number, minimum: 1, exclusiveMaximum: 180, description: 'Angle of turn_left/turn_right (default 30)' }
+        camera_height_m: { type: number, exclusiveMinimum: 0, maximum: 5, description: 'Camera height above the floor (default 0.88); the floor is pose z minus this' }
     Options:
       type: object
+      additionalProperties: false
       properties:
         policy: { type: string, enum: [fbe, random-frontier, sgnav-no-rp, sgnav], description: 'fbe: nearest frontier; random-frontier: seeded random frontier; sgnav-no-rp: scene-graph frontier scores; sgnav: scene-graph scores and re-perception' }
         reasoner: { type: string, enum: [embedded, llm], description: 'embedded: built-in commonsense tables (default); llm: the shared LLM pool (422 unsupported-option when no llm.endpoints are configured), with the embedded reasoner standing in for answers not back by the decision deadline' }
-        seed: { type: integer, description: Seed for random-frontier }
-        max_steps: { type: integer, description: 'Step budget (default 500); at the budget the decision is stop' }
-        success_distance_m: { type: number, description: 'Stop within this top-down distance of a confirmed goal (default 1.0)' }
-        sync_llm: { type: boolean, description: 'With reasoner llm: each frame waits for all of its LLM answers (up to llm.sync_timeout_ms) instead of deciding at llm.decision_deadline_ms; for reproducible evaluation (default false)' }
+        seed: { type: integer, minimum: 0, maximum: 18446744073709551615, description: Seed for random-frontier }
+        max_steps: { type: integer, minimum: 1, maximum: 100000, description: 'Step budget (default 500); at the budget the decision is stop' }
+        success_distance_m: { type: number, exclusiveMinimum: 0, description: 'Stop within this top-down distance of a confirmed goal (default 1.0)' }
+        sync_llm: { type: boolean, description: 'With reasoner llm only (422 otherwise): each frame waits for all of its LLM answers (up to llm.sync_timeout_ms) instead of deciding at llm.decision_deadline_ms; for reproducible evaluation (default false)' }
     CreateSessionRequest:
       type: object
+      additionalProperties: false
       required: [goal, camera]
       properties:
-        goal: { type: string, description: 'Free-text goal category, e.g. "a toilet"' }
+        goal: { type: string, minLength: 1, description: 'Free-text goal category, e.g. "a toilet"; not blank, at most perception.max_label_len (64 by default) characters once trimmed and without a leading article' }
         camera: { $ref: '#/components/schemas/Camera' }
         agent: { $ref: '#/components/schemas/Agent' }
         options: { $ref: '#/components/schemas/Options' }
+      examples:
+        - goal: a bed
+          camera: { width: 4, height: 4, hfov_deg: 90 }
+          options: { policy: fbe }
     ResolvedCamera:
       type: object
       required: [width, height, fx, fy, cx, cy]
@@ -584,6 +662,7 @@ components:
         score: { type: number, description: 'sgnav policies: Σ P_sub / D; others: 1 / distance' }
     Pose:
       type: object
+      additionalProperties: false
       required: [position, orientation]
       properties:
         position:
@@ -598,54 +677,84 @@ components:
           minItems: 4
           maxItems: 4
           description: 'Camera-to-world unit quaternion [qx, qy, qz, qw] (norm within 1e-3 of 1; renormalised)'
-    Image:
+    DepthImage:
       type: object
+      additionalProperties: false
       required: [encoding, data]
+      description: 'Exactly the camera''s width × height pixels, row-major'
       properties:
         encoding:
           type: string
-          description: 'Depth: png16_mm (16-bit grey PNG, millimetres, 0 = no reading), u16_mm (raw little-endian u16 mm), f32_m (raw little-endian f32 metres). RGB: jpeg, png, rgb8.'
-        data: { type: string, contentEncoding: base64 }
+          enum: [png16_mm, u16_mm, f32_m]
+          description: 'png16_mm (16-bit grey PNG, millimetres, 0 = no reading), u16_mm (raw little-endian u16 mm), f32_m (raw little-endian f32 metres)'
+        data: { type: string, contentEncoding: base64, description: 'Base64 (standard alphabet, padding optional); bytes that do not decode are a 400' }
+    RgbImage:
+      type: object
+      additionalProperties: false
+      required: [encoding, data]
+      description: 'Exactly the camera''s width × height pixels, row-major'
+      properties:
+        encoding:
+          type: string
+          enum: [jpeg, png, rgb8]
+          description: 'jpeg, png (8-bit RGB or grey), rgb8 (raw interleaved R, G, B bytes)'
+        data: { type: string, contentEncoding: base64, description: 'Base64 (standard alphabet, padding optional); bytes that do not decode are a 400' }
     Mask:
       type: object
+      additionalProperties: false
       required: [size, counts]
       description: COCO uncompressed run-length encoding (column-major, first count is zeros), as pycocotools.
       properties:
         size:
           type: array
-          items: { type: integer }
+          items: { type: integer, minimum: 0, maximum: 4294967295 }
           minItems: 2
           maxItems: 2
           description: '[height, width], equal to the camera'
         counts:
           type: array
-          items: { type: integer }
+          items: { type: integer, minimum: 0, maximum: 4294967295 }
     Detection:
       type: object
+      additionalProperties: false
       required: [label, score]
       description: At least one of bbox or mask.
+      anyOf:
+        - required: [bbox]
+        - required: [mask]
       properties:
-        label: { type: string }
+        label: { type: string, minLength: 1, description: 'Not blank, no control characters, at most perception.max_label_len (64 by default) characters once trimmed' }
         score: { type: number, minimum: 0, maximum: 1 }
         bbox:
           type: array
           items: { type: number }
           minItems: 4
           maxItems: 4
-          description: '[x0, y0, x1, y1] pixels'
+          description: '[x0, y0, x1, y1] pixels; a box wholly outside the image is a 422'
         mask: { $ref: '#/components/schemas/Mask' }
     Frame:
       type: object
+      additionalProperties: false
       required: [seq, timestamp_s, pose, depth]
       properties:
-        seq: { type: integer, minimum: 0, description: Strictly increasing per session }
-        timestamp_s: { type: number }
+        seq: { type: integer, minimum: 0, maximum: 18446744073709551615, description: Strictly increasing per session }
+        timestamp_s: { type: number, minimum: 0 }
         pose: { $ref: '#/components/schemas/Pose' }
-        depth: { $ref: '#/components/schemas/Image' }
-        rgb: { $ref: '#/components/schemas/Image' }
+        depth: { $ref: '#/components/schemas/DepthImage' }
+        rgb: { $ref: '#/components/schemas/RgbImage' }
         detections:
           type: array
+          description: At most perception.max_detections (256 by default)
           items: { $ref: '#/components/schemas/Detection' }
+      examples:
+        # A 4 × 4 f32_m depth image, every pixel 2 m: a wall ahead of a camera looking
+        # along +x, for a session opened with the CreateSessionRequest example.
+        - seq: 1
+          timestamp_s: 0
+          pose: { position: [0, 0, 0.88], orientation: [-0.5, 0.5, -0.5, 0.5] }
+          depth: { encoding: f32_m, data: AAAAQAAAAEAAAABAAAAAQAAAAEAAAABAAAAAQAAAAEAAAABAAAAAQAAAAEAAAABAAAAAQAAAAEAAAABAAAAAQA== }
+          detections:
+            - { label: bed, score: 0.9, bbox: [1, 1, 3, 3] }
     Mode:
       type: string
       enum: [look_around, explore, verify, approach, done]
@@ -800,6 +909,16 @@ components:
         version: { type: integer }
         nodes: { type: array, items: { $ref: '#/components/schemas/GraphNode' } }
         edges: { type: array, items: { $ref: '#/components/schemas/GraphEdge' } }
+    SessionEvent:
+      type: object
+      description: 'One server-sent event of GET /v1/sessions/{id}/events (the schema describes each event, OpenAPI 3.1 style); `data` is one line of JSON'
+      required: [event, data]
+      properties:
+        event: { type: string, enum: [session, decision, graph, lagged, closed] }
+        data:
+          type: string
+          contentMediaType: application/json
+          description: 'session: a Session; decision: a Decision; graph: {version, nodes, edges}; lagged: {missed}; closed: {reason}'
     Health:
       type: object
       required: [status, sessions]
