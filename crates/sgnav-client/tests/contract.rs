@@ -52,6 +52,37 @@ fn check(
     path: &str,
 ) -> Vec<String> {
     let schema = resolve(spec, schema);
+    // Branches beside the schema's own properties only constrain which of them must be
+    // present (Camera: fx or hfov_deg; Detection: bbox or mask): some branch's `required`
+    // must be met, and the properties are checked as usual.
+    if schema.get("properties").is_some()
+        && (schema.get("oneOf").is_some() || schema.get("anyOf").is_some())
+    {
+        let mut e = Vec::new();
+        for key in ["oneOf", "anyOf"] {
+            let Some(branches) = schema.get(key).and_then(|b| b.as_sequence()) else {
+                continue;
+            };
+            let met = branches.iter().any(|b| {
+                b.get("required")
+                    .and_then(|r| r.as_sequence())
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|r| r.as_str())
+                    .all(|r| value.get(r).is_some())
+            });
+            if !met {
+                e.push(format!("{path}: meets the `required` of no {key} branch"));
+            }
+        }
+        let mut own = schema.clone();
+        if let Some(map) = own.as_mapping_mut() {
+            map.remove("oneOf");
+            map.remove("anyOf");
+        }
+        e.extend(check(spec, &own, value, path));
+        return e;
+    }
     for key in ["oneOf", "anyOf"] {
         if let Some(branches) = schema.get(key).and_then(|b| b.as_sequence()) {
             let results: Vec<Vec<String>> = branches
