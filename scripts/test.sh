@@ -41,4 +41,8 @@ bash scripts/install_llm.sh >/dev/null
 # The Python client (clients/python) against the debug server binary.
 bash scripts/test_python.sh
 
+# The API against its contract: schemathesis fuzzes openapi.yaml's operations on the debug
+# server (every phase, stateful runs through the spec's links; a fixed, printed seed).
+bash scripts/test_api_fuzz.sh
+
 cargo test --locked --workspace --all-targets

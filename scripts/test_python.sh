@@ -14,24 +14,7 @@ PINS=(
   pytest==9.2.0
   pycocotools==2.0.11
 )
-missing=$(python3 - "${PINS[@]}" <<'PY'
-import sys
-from importlib.metadata import PackageNotFoundError, version
-
-for pin in sys.argv[1:]:
-    name, wanted = pin.split("==")
-    try:
-        installed = version(name)
-    except PackageNotFoundError:
-        installed = None
-    if installed != wanted:
-        print(pin)
-PY
-)
-if [ -n "$missing" ]; then
-  # shellcheck disable=SC2086 # one pin per word
-  python3 -m pip install --disable-pip-version-check --quiet $missing
-fi
+bash scripts/install_pins.sh "${PINS[@]}"
 
 # The working tree's client, every run (dependencies are the pins above).
 python3 -m pip install --disable-pip-version-check --quiet --no-deps --force-reinstall ./clients/python
