@@ -41,6 +41,10 @@ bash scripts/install_llm.sh >/dev/null
 # The Python client (clients/python) against the debug server binary.
 bash scripts/test_python.sh
 
+# The API against its contract: schemathesis fuzzes openapi.yaml's operations on the debug
+# server (every phase, stateful runs through the spec's links; a fixed, printed seed).
+bash scripts/test_api_fuzz.sh
+
 # The storage tests' PostgreSQL (tests/storage.rs): Debian's package, a throwaway cluster
 # on a free loopback port, stopped on exit. SGNAV_REQUIRE_POSTGRES makes those tests fail
 # instead of skipping if it is missing.
