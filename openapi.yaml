@@ -86,6 +86,7 @@ paths:
             application/json:
               schema: { $ref: '#/components/schemas/Session' }
         '404': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
     delete:
       operationId: deleteSession
       summary: Close a session and free its state
@@ -102,6 +103,7 @@ paths:
               operationId: listDecisions
               parameters: { id: '$request.path.id' }
         '404': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/frames:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -172,6 +174,7 @@ paths:
               schema: { $ref: '#/components/schemas/SceneGraph' }
         '400': { $ref: '#/components/responses/Problem' }
         '404': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/decisions:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -202,6 +205,7 @@ paths:
               schema: { $ref: '#/components/schemas/DecisionPage' }
         '400': { $ref: '#/components/responses/Problem' }
         '404': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/map.png:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -236,6 +240,7 @@ paths:
               schema: { type: string, contentMediaType: image/png }
         '400': { $ref: '#/components/responses/Problem' }
         '404': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
         '500': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/events:
     parameters:
@@ -255,6 +260,7 @@ paths:
             text/event-stream:
               schema: { $ref: '#/components/schemas/SessionEvent' }
         '404': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
   /v1/llm:
     get:
       operationId: llmStatus
