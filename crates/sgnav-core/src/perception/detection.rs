@@ -124,7 +124,17 @@ fn decode_label(raw: &str, index: usize, limits: &Limits) -> Result<String, Perc
     if label.chars().any(char::is_control) {
         return Err(bad("label contains control characters".into()));
     }
-    Ok(label.to_lowercase())
+    // Lowercasing can lengthen a label ('İ' becomes two characters), and the limit is on
+    // the label as stored.
+    let label = label.to_lowercase();
+    let lowered = label.chars().count();
+    if lowered > limits.max_label_len {
+        return Err(bad(format!(
+            "label has {lowered} characters once lowercased, the limit is {}",
+            limits.max_label_len
+        )));
+    }
+    Ok(label)
 }
 
 fn decode_score(score: f64, index: usize) -> Result<f32, PerceptionError> {
@@ -256,6 +266,10 @@ mod tests {
             "limit counts characters, not bytes"
         );
         d.label = "cup\nboard".into();
+        assert_invalid(&err_of(d.clone()), "detections[0].label");
+        // Found while writing the frame fuzz target's properties: 'İ' lowercases to two
+        // characters, so 40 of them used to be stored as an 80-character label.
+        d.label = "İ".repeat(40);
         assert_invalid(&err_of(d), "detections[0].label");
     }
 

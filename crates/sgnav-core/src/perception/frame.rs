@@ -66,7 +66,7 @@ pub struct RawMask {
 #[serde(default, deny_unknown_fields)]
 pub struct Limits {
     pub max_detections: usize,
-    /// In characters, after trimming.
+    /// In characters, after trimming, both as sent and as stored (lowercased).
     pub max_label_len: usize,
     /// Detections scoring below this are dropped, not rejected: a noisy detector should not
     /// lose the whole frame.
