@@ -394,7 +394,9 @@ fn relation_text(v: &Value) -> Option<Option<String>> {
         Value::Object(_) => field(v, &["relationships", "relationship", "relation"])?.as_str()?,
         _ => return None,
     };
-    let t = clean_text(s).to_lowercase();
+    // Lowercase before the length cap: lowercasing can lengthen text ('İ' becomes two
+    // characters).
+    let t = clean_text(&s.to_lowercase());
     Some((!t.is_empty() && t != "none").then_some(t))
 }
 
@@ -500,6 +502,11 @@ mod tests {
             vec![Some("on".to_string()), Some("behind".to_string())]
         );
         assert!(parse_edge_reply("{\"relationships\": [\"on\"]}", 2).is_err());
+        // Found while writing the llm_reply fuzz target's properties: lowercasing after the
+        // 400-character cap let 'İ' (two characters lowercased) double a relation's length.
+        let long = format!("{{\"relationships\": [\"{}\"]}}", "İ".repeat(300));
+        let rel = parse_edge_reply(&long, 1).unwrap().pop().flatten().unwrap();
+        assert_eq!(rel.chars().count(), MAX_TEXT_CHARS);
         let p = edge_prompt(&[("chair".into(), "table".into())]);
         assert!(p.user.contains("\"object1\":\"chair\""));
         assert_eq!(p.schema["properties"]["relationships"]["minItems"], 1);
