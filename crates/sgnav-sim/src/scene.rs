@@ -403,6 +403,10 @@ impl House {
             if length < 1e-6 {
                 return Err(invalid(h, format!("{ctx}: from_m and to_m coincide")));
             }
+            // Ends far enough apart overflow the length, and every box of the wall with it.
+            if !length.is_finite() {
+                return Err(invalid(h, format!("{ctx}: wall is too long to measure")));
+            }
             let mut doors = wall.doors.clone();
             for (j, door) in doors.iter().enumerate() {
                 let dctx = format!("{ctx} door #{j}");
@@ -530,6 +534,13 @@ mod tests {
             "\"half_extents_m\": [0.5,0.05,0.3] }, { \"id\": 1, \"category\": \"x\", \"center_m\": [0,0,0], \"half_extents_m\": [1,1,1] }",
         );
         assert!(err_of(&two).contains("twice"));
+        // Found while writing the scene fuzz target's properties: ends 2e308 m apart overflow
+        // the wall's length, which used to pass and give boxes with NaN centres.
+        let huge = base.replace(
+            "\"from_m\": [0,0], \"to_m\": [4,0]",
+            "\"from_m\": [-1e308,0], \"to_m\": [1e308,0]",
+        );
+        assert!(err_of(&huge).contains("too long"));
     }
 
     #[test]
