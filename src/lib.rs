@@ -12,6 +12,7 @@ pub mod bench_llm;
 pub mod bench_plan;
 pub mod config;
 pub mod contract;
+pub mod fuzzing;
 pub mod llm;
 pub mod metrics;
 pub mod session;

@@ -8,7 +8,7 @@ mod dashboard;
 pub mod dto;
 pub mod error;
 mod grpc;
-mod grpc_convert;
+pub(crate) mod grpc_convert;
 pub mod http;
 pub mod json;
 mod sse;

@@ -8,6 +8,7 @@
 
 pub mod depth;
 pub mod hash;
+pub mod property;
 pub mod rle;
 
 pub use depth::{EncodeError, encode_f32_m, encode_png16_mm, encode_u16_mm, m_to_mm};

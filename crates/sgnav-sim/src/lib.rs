@@ -14,6 +14,7 @@ pub mod camera;
 pub mod client;
 pub mod detector;
 pub mod episode;
+pub mod fuzzing;
 pub mod geodesic;
 pub mod graph_eval;
 pub mod grid;

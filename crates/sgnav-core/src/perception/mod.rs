@@ -13,6 +13,7 @@ mod depth;
 mod detection;
 mod error;
 mod frame;
+pub mod fuzzing;
 mod lift;
 mod pose;
 mod rgb;
