@@ -189,7 +189,17 @@ fn decode_bbox(
             ),
         });
     }
-    Ok(clipped.map(|c| c as f32))
+    // Edges closer than f32 can tell apart (y1 = 1e-300 next to y0 = 0) collapse once
+    // stored; the box must still have x0 < x1 and y0 < y1 then.
+    let stored = clipped.map(|c| c as f32);
+    let [sx0, sy0, sx1, sy1] = stored;
+    if sx0 >= sx1 || sy0 >= sy1 {
+        return Err(PerceptionError::BadBox {
+            field,
+            detail: format!("[{x0}, {y0}, {x1}, {y1}] is thinner than a pixel coordinate can hold"),
+        });
+    }
+    Ok(stored)
 }
 
 #[cfg(test)]
@@ -271,6 +281,16 @@ mod tests {
         // characters, so 40 of them used to be stored as an 80-character label.
         d.label = "İ".repeat(40);
         assert_invalid(&err_of(d), "detections[0].label");
+    }
+
+    /// Found by the grpc_frame fuzz target: a box of height 1e-300 passed the checks in f64
+    /// and was stored in f32 as [0.5, 0.0, 3.5, 0.0], breaking y0 < y1.
+    #[test]
+    fn box_thinner_than_f32_is_invalid() {
+        let d = det(Some([0.5, 0.0, 3.5, 1e-300]), None);
+        assert_invalid(&err_of(d), "detections[0].bbox");
+        let d = det(Some([1.0, 0.0, 1.0 + 1e-12, 2.0]), None);
+        assert_invalid(&err_of(d), "detections[0].bbox");
     }
 
     #[test]
