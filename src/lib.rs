@@ -13,6 +13,7 @@ pub mod bench_plan;
 pub mod bench_storage;
 pub mod config;
 pub mod contract;
+pub mod fuzzing;
 pub mod llm;
 pub mod metrics;
 pub mod session;
