@@ -28,6 +28,14 @@ fn sqlite_url(name: &str) -> (String, PathBuf) {
     (format!("sqlite://{}", path.display()), dir)
 }
 
+/// Opens a session with `body` and returns its id.
+async fn session_id(client: &reqwest::Client, server: &TestServer, body: &Value) -> String {
+    open_session(client, server, body).await["session_id"]
+        .as_str()
+        .expect("id")
+        .to_string()
+}
+
 /// The decision without what no replay reproduces (its timings).
 fn comparable(mut d: Value) -> Value {
     if let Some(o) = d.as_object_mut() {
@@ -113,20 +121,14 @@ async fn restart_case(url: String) {
 
     // Reference: the same frames, memory only, never interrupted.
     let reference = TestServer::start(|_| {}).await;
-    let ref_id = open_session(&client, &reference, &body).await["session_id"]
-        .as_str()
-        .expect("id")
-        .to_string();
+    let ref_id = session_id(&client, &reference, &body).await;
     let mut robot = start();
     let ref_run = drive_range(&client, &reference, &ref_id, &room, &mut robot, 0, 24).await;
     reference.stop().await.expect("stop reference");
 
     let with_store = |url: String| move |c: &mut sgnav::config::Config| c.storage.url = url;
     let first = TestServer::start(with_store(url.clone())).await;
-    let id = open_session(&client, &first, &body).await["session_id"]
-        .as_str()
-        .expect("id")
-        .to_string();
+    let id = session_id(&client, &first, &body).await;
     let mut robot = start();
     let before = drive_range(&client, &first, &id, &room, &mut robot, 0, 12).await;
     // The robot's pose for frame 11, to re-send that frame after the restart.
@@ -349,10 +351,7 @@ async fn crash_case(url: String) {
     let reference = TestServer::start(|_| {}).await;
     let mut expected = Vec::new();
     for i in 0..CRASH_SESSIONS {
-        let id = open_session(&client, &reference, &body).await["session_id"]
-            .as_str()
-            .expect("id")
-            .to_string();
+        let id = session_id(&client, &reference, &body).await;
         let run = crash_client(reference.base.clone(), id, i, room.clone(), Arc::default()).await;
         expected.push(run);
     }

@@ -23,8 +23,8 @@ pub use records::{FrameRecord, SessionRecord, StoredFrame, StoredSession, encode
 
 use prometheus_client::metrics::counter::Counter;
 use serde::{Deserialize, Serialize};
+use sqlx::AnyPool;
 use sqlx::any::{AnyPoolOptions, install_default_drivers};
-use sqlx::{AnyPool, Row};
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{mpsc, oneshot};
@@ -163,16 +163,6 @@ impl StorageStats {
     }
 }
 
-/// A snapshot of [`StorageStats`].
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct StatsSnapshot {
-    pub commits: u64,
-    pub records: u64,
-    pub frames: u64,
-    pub frame_bytes: u64,
-    pub commit_failures: u64,
-}
-
 /// Cheap to clone; one per service, shared by every actor.
 #[derive(Clone)]
 pub struct Storage {
@@ -183,7 +173,6 @@ struct Inner {
     pool: AnyPool,
     backend: Backend,
     writes: mpsc::Sender<writer::Write>,
-    stats: StorageStats,
     retention_closed_s: f64,
 }
 
@@ -263,7 +252,7 @@ impl Storage {
                 window: Duration::from_millis(cfg.commit_window_ms),
                 max_batch: cfg.max_batch,
             },
-            stats.clone(),
+            stats,
         );
         tracing::info!(
             backend = backend.as_str(),
@@ -274,7 +263,6 @@ impl Storage {
                 pool,
                 backend,
                 writes,
-                stats,
                 retention_closed_s: cfg.retention_closed_s,
             }),
         }))
@@ -282,17 +270,6 @@ impl Storage {
 
     pub fn backend(&self) -> Backend {
         self.inner.backend
-    }
-
-    pub fn stats(&self) -> StatsSnapshot {
-        let s = &self.inner.stats;
-        StatsSnapshot {
-            commits: s.commits.get(),
-            records: s.records.get(),
-            frames: s.frames.get(),
-            frame_bytes: s.frame_bytes.get(),
-            commit_failures: s.commit_failures.get(),
-        }
     }
 
     async fn write(&self, op: writer::Op) -> Result<(), StorageError> {
@@ -383,17 +360,6 @@ impl Storage {
         }
     }
 
-    /// Sessions not closed, oldest first: the ones a restart can restore.
-    pub async fn open_session_ids(&self) -> Result<Vec<String>, StorageError> {
-        let rows =
-            sqlx::query("SELECT id FROM sessions WHERE closed_at_s IS NULL ORDER BY created_at_s")
-                .fetch_all(&self.inner.pool)
-                .await?;
-        rows.iter()
-            .map(|r| r.try_get::<String, _>(0).map_err(StorageError::from))
-            .collect()
-    }
-
     /// `/readyz`: the database answers.
     pub async fn health(&self) -> Result<(), StorageError> {
         sqlx::query("SELECT 1").execute(&self.inner.pool).await?;
@@ -404,23 +370,5 @@ impl Storage {
     pub async fn sweep(&self, now_s: f64) -> Result<(), StorageError> {
         let cutoff = now_s - self.inner.retention_closed_s;
         self.write(writer::Op::Sweep { cutoff_s: cutoff }).await
-    }
-
-    /// Bytes the store holds for one session's frames (frame and decision columns).
-    pub async fn session_bytes(&self, id: &str) -> Result<u64, StorageError> {
-        let sql = match self.inner.backend {
-            Backend::Sqlite => {
-                "SELECT COALESCE(SUM(LENGTH(frame) + LENGTH(decision)), 0) FROM frames WHERE session_id = $1"
-            }
-            Backend::Postgres => {
-                "SELECT COALESCE(SUM(OCTET_LENGTH(frame) + OCTET_LENGTH(decision)), 0)::BIGINT FROM frames WHERE session_id = $1"
-            }
-        };
-        let row = sqlx::query(sql)
-            .bind(id)
-            .fetch_one(&self.inner.pool)
-            .await?;
-        let n: i64 = row.try_get(0)?;
-        Ok(u64::try_from(n).unwrap_or(0))
     }
 }
