@@ -12,8 +12,17 @@ info:
     Conventions: world frame right-handed, z up, metres. Camera frame OpenCV optical
     (x right, y down, z forward). Poses are camera-to-world, orientation `[qx, qy, qz, qw]`.
 
+    Access: with API keys configured (`[[auth.keys]]`), every operation except the probes,
+    the dashboard's static files and (when `auth.metrics = "open"`) `/metrics` needs
+    `Authorization: Bearer <key>`. A key's role decides what it may do: `robot` creates
+    sessions and uses only its own, `viewer` reads every session, `admin` does everything;
+    the README's authorization matrix has the full table. With no keys configured (loopback
+    only, unless `--insecure`) every caller is an admin.
+
     Errors are `application/problem+json` (RFC 9457) with a stable `type`
-    `urn:sgnav:problem:<slug>`: malformed-request (400), session-not-found (404),
+    `urn:sgnav:problem:<slug>`: malformed-request (400), unauthenticated (401: no key or
+    an unknown one; `WWW-Authenticate: Bearer`), forbidden (403: the key's role or the
+    session's owner does not allow it), session-not-found (404),
     route-not-found (404), snapshot-gone (404), method-not-allowed (405), stale-sequence (409),
     payload-too-large (413), invalid-input (422), unsupported-option (422),
     session-busy (429, Retry-After), too-many-sessions (429, Retry-After),
@@ -22,6 +31,8 @@ info:
     was acknowledged, so re-sending the same request is safe).
   license:
     name: Apache-2.0
+security:
+  - bearer: []
 paths:
   /v1/sessions:
     post:
@@ -33,6 +44,8 @@ paths:
           application/json:
             schema: { $ref: '#/components/schemas/CreateSessionRequest' }
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '201':
           description: Session created; `Location` names it.
           headers:
@@ -48,6 +61,7 @@ paths:
             GetMap: { $ref: '#/components/links/GetMap' }
             ListDecisions: { $ref: '#/components/links/ListDecisions' }
             SessionEvents: { $ref: '#/components/links/SessionEvents' }
+            SessionEventsTicket: { $ref: '#/components/links/SessionEventsTicket' }
             DeleteSession: { $ref: '#/components/links/DeleteSession' }
         '400': { $ref: '#/components/responses/Problem' }
         '413': { $ref: '#/components/responses/Problem' }
@@ -67,6 +81,8 @@ paths:
             for how long is bounded by `history.recent_sessions` and `history.recent_ttl_s`.
           schema: { type: boolean, default: false }
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: Sessions
           content:
@@ -80,6 +96,8 @@ paths:
       operationId: getSession
       summary: One session's state
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: Session
           content:
@@ -91,6 +109,8 @@ paths:
       operationId: deleteSession
       summary: Close a session and free its state
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '204':
           description: Closed
           links:
@@ -120,6 +140,8 @@ paths:
           application/json:
             schema: { $ref: '#/components/schemas/Frame' }
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: Decision for this frame
           content:
@@ -167,6 +189,8 @@ paths:
           required: false
           schema: { type: integer, minimum: 0, maximum: 18446744073709551615 }
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: Scene graph
           content:
@@ -198,6 +222,8 @@ paths:
           required: false
           schema: { type: integer, minimum: 1, maximum: 1000, default: 200 }
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: One page of decisions
           content:
@@ -228,6 +254,8 @@ paths:
           description: The map as it was after the decision at this step
           schema: { type: integer, minimum: 0, maximum: 18446744073709551615 }
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: PNG image
           headers:
@@ -247,13 +275,24 @@ paths:
       - $ref: '#/components/parameters/SessionId'
     get:
       operationId: sessionEvents
+      parameters:
+        - name: ticket
+          in: query
+          required: false
+          description: A ticket from POST /v1/sessions/{id}/events/ticket, for clients that cannot send the Authorization header
+          schema: { type: string }
       summary: Server-sent events of decisions and graph versions
       description: |
         Event names: `session` (the Session, first), `decision` (a Decision), `graph`
         (`{version, nodes, edges}`), `lagged` (`{missed}` when the client fell behind),
         `closed` (`{reason}`; the stream then ends). The stream also ends when the server
         drains.
+      security:
+        - bearer: []
+        - eventsTicket: []
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: Event stream
           content:
@@ -261,11 +300,36 @@ paths:
               schema: { $ref: '#/components/schemas/SessionEvent' }
         '404': { $ref: '#/components/responses/Problem' }
         '503': { $ref: '#/components/responses/Problem' }
+  /v1/sessions/{id}/events/ticket:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    post:
+      operationId: sessionEventsTicket
+      summary: A short-lived ticket that opens this session's event stream
+      description: |
+        For clients that cannot send headers on an event stream (a browser's EventSource):
+        open `GET /v1/sessions/{id}/events?ticket=<ticket>` before `expires_at_s`. The
+        ticket names this session and the caller's key (not the key itself), is checked
+        when the stream opens, and is valid on the node that issued it.
+      security:
+        - bearer: []
+      responses:
+        '200':
+          description: The ticket
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/EventsTicket' }
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
+        '404': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
   /v1/llm:
     get:
       operationId: llmStatus
       summary: The shared LLM pool (endpoints, breakers, queue, caches, per-session counters)
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: Pool status; only `enabled` when no llm.endpoints are configured
           content:
@@ -275,6 +339,7 @@ paths:
     get:
       operationId: healthz
       summary: Liveness
+      security: []
       responses:
         '200':
           description: Alive
@@ -285,6 +350,7 @@ paths:
     get:
       operationId: readyz
       summary: Readiness; 503 while draining or while the session store does not answer
+      security: []
       responses:
         '200':
           description: Ready
@@ -296,7 +362,12 @@ paths:
     get:
       operationId: metrics
       summary: Prometheus metrics (OpenMetrics text)
+      security:
+        - bearer: []
+        - {}
       responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
         '200':
           description: Metrics
           content:
@@ -312,6 +383,7 @@ paths:
         timings, and a timeline over the session's decision history (the graph as it was at
         each step); and fleet and LLM plots from `/metrics` and `/v1/llm`.
         Served with `Cache-Control: no-cache` and a strong `ETag` (304 on `If-None-Match`).
+      security: []
       responses:
         '200':
           description: The dashboard page
@@ -331,6 +403,7 @@ paths:
           in: path
           required: true
           schema: { type: string, examples: [main.js, style.css] }
+      security: []
       responses:
         '200':
           description: The file, with its content type
@@ -353,6 +426,7 @@ paths:
           in: path
           required: true
           schema: { type: string, examples: [view.js, map.js] }
+      security: []
       responses:
         '200':
           description: The file, with its content type
@@ -375,6 +449,7 @@ paths:
           in: path
           required: true
           schema: { type: string, examples: [libs.js] }
+      security: []
       responses:
         '200':
           description: The file, with its content type
@@ -389,6 +464,16 @@ paths:
         '304': { description: Not modified (the `If-None-Match` tag matched) }
         '404': { $ref: '#/components/responses/Problem' }
 components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: An API key (`sgk_...`) from `sgnav keys new`; the server keeps only its SHA-256.
+    eventsTicket:
+      type: apiKey
+      in: query
+      name: ticket
+      description: A ticket from POST /v1/sessions/{id}/events/ticket; opens only that session's event stream.
   links:
     # From the Session that POST /v1/sessions answers (its `session_id`) to that session's
     # operations; the stateful API tests (scripts/test_api_fuzz.sh) follow them.
@@ -409,6 +494,9 @@ components:
       parameters: { id: '$response.body#/session_id' }
     SessionEvents:
       operationId: sessionEvents
+      parameters: { id: '$response.body#/session_id' }
+    SessionEventsTicket:
+      operationId: sessionEventsTicket
       parameters: { id: '$response.body#/session_id' }
     DeleteSession:
       operationId: deleteSession
@@ -554,6 +642,14 @@ components:
           description: How the search ended (from the decision in mode done), unfinished until then
         close_reason: { type: string, enum: [deleted, idle, shutdown, dropped], description: Why it closed; absent while open }
         closed_at_s: { type: number, description: When it closed (Unix time); absent while open }
+        owner: { type: string, description: Name of the API key that created the session; absent when it was created with authentication off }
+    EventsTicket:
+      type: object
+      required: [ticket, expires_at_s]
+      additionalProperties: false
+      properties:
+        ticket: { type: string, description: 'Pass as ?ticket= on GET /v1/sessions/{id}/events' }
+        expires_at_s: { type: number, description: Unix time after which the ticket no longer opens a stream }
     SessionList:
       type: object
       required: [sessions]

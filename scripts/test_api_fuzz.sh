@@ -45,8 +45,14 @@ trap 'exit 130' INT TERM
 # Port 0: the server binds a free port and logs it, so no other process can take it between
 # a probe and the bind (JSON logs: the address is read from the first line). Embedded
 # defaults otherwise.
+# With an admin key configured, as a deployment would be: schemathesis sends it on every
+# request, and its ignored_auth check confirms a request without it is refused.
+target/debug/sgnav keys new --role admin --name api-fuzz >"$work/key.txt"
+key=$(grep '^sgk_' "$work/key.txt")
+hash=$(sed -n 's/^hash = "\(.*\)"$/\1/p' "$work/key.txt")
 : >"$work/server.log"
 env -u RUST_LOG SGNAV__SERVER__LISTEN=127.0.0.1:0 SGNAV__LOG__FORMAT=json SGNAV__LOG__FILTER=info \
+  SGNAV__AUTH__KEYS="[{name=\"api-fuzz\", role=\"admin\", hash=\"$hash\"}]" \
   target/debug/sgnav serve >"$work/server.log" 2>&1 &
 server_pid=$!
 url=""
@@ -72,6 +78,7 @@ status=0
 start=$(date +%s)
 schemathesis --config-file scripts/schemathesis.toml run openapi.yaml \
   --url "$url" \
+  --header "Authorization: Bearer $key" \
   --phases "$PHASES" \
   --seed "$SEED" \
   --max-examples "$EXAMPLES" \

@@ -30,6 +30,10 @@ pub struct Config {
     /// Where sessions are kept durably: `url = "sqlite://./sgnav-data/sgnav.db"` (the
     /// default), `"postgres://..."`, or `"none"` (memory only, lost on restart).
     pub storage: crate::storage::StorageConfig,
+    /// API keys and roles: `[[auth.keys]] name = "r2" role = "robot" hash = "sha256:..."`
+    /// (`sgnav keys new` prints these lines). No keys: authentication is off, which is
+    /// allowed only on a loopback address unless `auth.insecure`.
+    pub auth: crate::auth::AuthConfig,
     pub log: LogConfig,
 }
 
@@ -244,8 +248,16 @@ pub enum ConfigError {
 }
 
 impl Config {
-    /// Defaults, then `file` if given, then `SGNAV__SECTION__KEY` variables.
+    /// Defaults, then `file` if given, then `SGNAV__SECTION__KEY` variables; validated.
     pub fn load(file: Option<&Path>) -> Result<Self, ConfigError> {
+        let cfg = Self::load_unvalidated(file)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// As [`Config::load`], for a caller that changes values (command-line flags) and
+    /// then calls [`Config::validate`] itself.
+    pub fn load_unvalidated(file: Option<&Path>) -> Result<Self, ConfigError> {
         let mut fig = Figment::from(Serialized::defaults(Config::default()));
         if let Some(path) = file {
             if !path.exists() {
@@ -254,9 +266,7 @@ impl Config {
             fig = fig.merge(Toml::file(path));
         }
         fig = fig.merge(Env::prefixed("SGNAV__").split("__"));
-        let cfg: Config = fig.extract().map_err(|e| ConfigError::Load(Box::new(e)))?;
-        cfg.validate()?;
-        Ok(cfg)
+        fig.extract().map_err(|e| ConfigError::Load(Box::new(e)))
     }
 
     /// Every problem found, one per line, so an operator fixes them in one pass.
@@ -396,6 +406,7 @@ impl Config {
                 self.server.listen
             ));
         }
+        bad.extend(self.auth.problems(&self.server.listen));
         if let Err(e) = sgnav_core::graph::OnlineGraph::new(self.graph.clone()) {
             bad.push(format!("graph: {e}"));
         }

@@ -1,11 +1,13 @@
 //! sgnav: the navigation brain for fleets of robots. SG-Nav object-goal navigation as a
 //! long-running service: sessions are actors, frames go in, decisions come out.
 //!
-//! Dependency direction: `api → session → {storage, llm, sgnav-core (perception, mapping,
-//! navigation, graph, reasoning)}`; `storage` keeps frames and decisions as wire types;
+//! Dependency direction: `api → {auth, session → {storage, llm, sgnav-core (perception,
+//! mapping, navigation, graph, reasoning)}}`; `auth` (keys, roles, tickets) knows no
+//! transport; `storage` keeps frames and decisions as wire types;
 //! `sim` and `bench` are clients of the public API.
 
 pub mod api;
+pub mod auth;
 pub mod bench;
 pub mod bench_geometry;
 pub mod bench_llm;

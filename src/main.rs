@@ -1,4 +1,5 @@
-//! `sgnav serve | bench`: the service, and the benchmark that prints its numbers.
+//! `sgnav serve | sim | bench | keys`: the service, the simulated robot, the benchmark
+//! that prints its numbers, and API-key generation.
 
 use clap::{Parser, Subcommand};
 use sgnav::config::Config;
@@ -27,6 +28,15 @@ enum Command {
         /// Overrides server.listen, e.g. 0.0.0.0:8080.
         #[arg(long)]
         listen: Option<String>,
+        /// Serve without API keys on a non-loopback address (sets auth.insecure): every
+        /// caller is then an admin.
+        #[arg(long)]
+        insecure: bool,
+    },
+    /// API keys: `sgnav keys new --role robot --name r2`.
+    Keys {
+        #[command(subcommand)]
+        command: KeysCommand,
     },
     /// Play the robot: ObjectNav episodes in simulated houses through the public API.
     Sim(Box<sgnav_sim::runner::SimArgs>),
@@ -35,13 +45,63 @@ enum Command {
     Bench(sgnav::bench::BenchArgs),
 }
 
-fn load_config(path: Option<&std::path::Path>, listen: Option<String>) -> Result<Config, String> {
-    let mut cfg = Config::load(path).map_err(|e| e.to_string())?;
+#[derive(Subcommand)]
+enum KeysCommand {
+    /// Prints a new random key once, with the configuration lines that hold its hash.
+    New {
+        /// robot, viewer or admin.
+        #[arg(long)]
+        role: String,
+        /// The key's name: shown in logs and recorded as the owner of its sessions.
+        #[arg(long)]
+        name: String,
+    },
+}
+
+fn load_config(
+    path: Option<&std::path::Path>,
+    listen: Option<String>,
+    insecure: bool,
+) -> Result<Config, String> {
+    // Validation runs after the flags are applied: `--insecure` and `--listen` decide
+    // whether serving without keys is allowed.
+    let mut cfg = Config::load_unvalidated(path).map_err(|e| e.to_string())?;
     if let Some(l) = listen {
         cfg.server.listen = l;
-        cfg.validate().map_err(|e| e.to_string())?;
     }
+    if insecure {
+        cfg.auth.insecure = true;
+    }
+    cfg.validate().map_err(|e| e.to_string())?;
     Ok(cfg)
+}
+
+/// `sgnav keys new`: the key on one line (shown only now), then the TOML to configure.
+fn new_key(role: &str, name: &str) -> anyhow::Result<()> {
+    let role = sgnav::auth::Role::parse(role)
+        .ok_or_else(|| anyhow::anyhow!("--role must be robot, viewer or admin, got {role:?}"))?;
+    let probe = sgnav::auth::AuthConfig {
+        keys: vec![sgnav::auth::KeyConfig {
+            name: name.to_string(),
+            role,
+            hash: sgnav::auth::KeyHash::of("probe").to_config(),
+        }],
+        ..Default::default()
+    };
+    if let Some(problem) = probe.problems("127.0.0.1:0").into_iter().next() {
+        anyhow::bail!("{problem}");
+    }
+    let key = sgnav::auth::new_key()?;
+    let hash = sgnav::auth::KeyHash::of(&key).to_config();
+    println!("key (shown once; give it to the client as `Authorization: Bearer <key>`):");
+    println!("{key}");
+    println!();
+    println!("configuration (sgnav.toml, or a keys_file under [[keys]]):");
+    println!("[[auth.keys]]");
+    println!("name = \"{name}\"");
+    println!("role = \"{}\"", role.as_str());
+    println!("hash = \"{hash}\"");
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -58,13 +118,21 @@ fn main() -> ExitCode {
     };
     let result: anyhow::Result<()> = runtime.block_on(async move {
         match cli.command {
-            Command::Serve { config, listen } => {
-                let cfg = load_config(config.as_deref(), listen).map_err(anyhow::Error::msg)?;
+            Command::Serve {
+                config,
+                listen,
+                insecure,
+            } => {
+                let cfg =
+                    load_config(config.as_deref(), listen, insecure).map_err(anyhow::Error::msg)?;
                 sgnav::telemetry::init(&cfg.log);
                 let (listener, addr) = sgnav::api::bind(&cfg).await?;
                 tracing::info!(%addr, "sgnav listening (HTTP and gRPC)");
                 sgnav::api::serve(Arc::new(cfg), listener, sgnav::api::shutdown_signal()).await
             }
+            Command::Keys {
+                command: KeysCommand::New { role, name },
+            } => new_key(&role, &name),
             Command::Bench(args) => sgnav::bench::run(args, None).await,
             Command::Sim(args) => {
                 sgnav_sim::runner::run(*args, Some(sgnav::sim_launch::launcher())).await

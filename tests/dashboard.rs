@@ -138,12 +138,15 @@ struct Script {
 
 impl Script {
     fn spawn(dir: &Path, base: &str, session: &str, shots: &Path, big: &str) -> Self {
+        let shots = shots.display().to_string();
+        Self::spawn_script(dir, "e2e.mjs", &[base, session, &shots, big])
+    }
+
+    /// `node dir/script args...`.
+    fn spawn_script(dir: &Path, script: &str, args: &[&str]) -> Self {
         let mut child = Command::new("node")
-            .arg(dir.join("e2e.mjs"))
-            .arg(base)
-            .arg(session)
-            .arg(shots)
-            .arg(big)
+            .arg(dir.join(script))
+            .args(args)
             .current_dir(dir)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -433,5 +436,62 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     ] {
         assert!(shots.join(name).exists(), "screenshot {name}");
     }
+    server.stop().await.expect("clean stop");
+}
+
+/// With keys configured: the page asks for a key, keeps it for the tab, opens the event
+/// stream with a ticket and shows a decision that arrives on it (`tests/dashboard/auth.mjs`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dashboard_asks_for_a_viewer_key_and_streams_with_a_ticket() {
+    const ROBOT: &str = "sgk_dashboard_test_robot";
+    const VIEWER: &str = "sgk_dashboard_test_viewer";
+    let dashboard_dir = manifest_dir().join("tests/dashboard");
+    prerequisites(&dashboard_dir);
+    let server = TestServer::start(|cfg| {
+        cfg.auth.keys = [
+            ("r1", sgnav::auth::Role::Robot, ROBOT),
+            ("dash", sgnav::auth::Role::Viewer, VIEWER),
+        ]
+        .iter()
+        .map(|(name, role, key)| sgnav::auth::KeyConfig {
+            name: name.to_string(),
+            role: *role,
+            hash: sgnav::auth::KeyHash::of(key).to_config(),
+        })
+        .collect();
+    })
+    .await;
+    let client = reqwest::Client::new();
+    let resp = client
+        .post(server.url("/v1/sessions"))
+        .bearer_auth(ROBOT)
+        .json(&session_body("bed", "fbe"))
+        .send()
+        .await
+        .expect("create");
+    assert_eq!(resp.status(), 201);
+    let id = resp.json::<Value>().await.expect("json")["session_id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    let mut script = Script::spawn_script(&dashboard_dir, "auth.mjs", &[&server.base, &id, VIEWER]);
+    script.expect_line("LIVE").await;
+    let robot = Robot::new([-2.2, -1.8], 0.0);
+    let resp = client
+        .post(server.url(&format!("/v1/sessions/{id}/frames")))
+        .bearer_auth(ROBOT)
+        .json(&frame_json(1, &robot, &Room::simple(), &camera()))
+        .send()
+        .await
+        .expect("frame");
+    assert_eq!(resp.status(), 200);
+    script.send("POSTED").await;
+    let status = script.wait().await;
+    let log = script.log.text();
+    println!("{log}");
+    assert!(
+        status.success(),
+        "dashboard auth e2e failed ({status})\n{log}"
+    );
     server.stop().await.expect("clean stop");
 }

@@ -8,10 +8,9 @@
 mod common;
 
 use common::world::{Robot, Room};
-use common::{TestServer, camera};
+use common::{TestServer, camera, grpc_frame as frame};
 use sgnav::api::pb;
 use sgnav::api::pb::navigator_client::NavigatorClient;
-use sgnav_core::geom::Intrinsics;
 use tokio_stream::StreamExt;
 use tonic::Code;
 use tonic::transport::Channel;
@@ -39,49 +38,6 @@ fn create_request(goal: &str) -> pb::CreateSessionRequest {
     }
 }
 
-fn frame(seq: u64, robot: &Robot, room: &Room, k: &Intrinsics) -> pb::Frame {
-    let pose = robot.pose();
-    let view = room.render(k, &pose);
-    let p = pose.position();
-    let detections = room
-        .boxes
-        .iter()
-        .enumerate()
-        .filter_map(|(i, b)| {
-            let mask: Vec<bool> = view.instance.iter().map(|&x| x == i as u32 + 1).collect();
-            (mask.iter().filter(|&&m| m).count() >= 30).then(|| {
-                let rle = sgnav_codec::encode_rle(&mask, k.height, k.width);
-                pb::Detection {
-                    label: b.label.clone(),
-                    score: 0.9,
-                    bbox: Vec::new(),
-                    mask: Some(pb::Mask {
-                        size: rle.size.to_vec(),
-                        counts: rle.counts,
-                    }),
-                }
-            })
-        })
-        .collect();
-    pb::Frame {
-        seq,
-        timestamp_s: seq as f64 * 0.1,
-        pose: Some(pb::Pose {
-            position: vec![f64::from(p.x), f64::from(p.y), f64::from(p.z)],
-            orientation: pose
-                .orientation_xyzw()
-                .iter()
-                .map(|&q| f64::from(q))
-                .collect(),
-        }),
-        depth: Some(pb::Image {
-            encoding: "f32_m".to_string(),
-            data: sgnav_codec::encode_f32_m(&view.depth_m),
-        }),
-        rgb: None,
-        detections,
-    }
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn navigate_stream_finds_the_goal_and_reports_bad_frames_in_band() {

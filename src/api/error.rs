@@ -25,6 +25,12 @@ pub enum ApiError {
         detail: String,
         field: Option<String>,
     },
+    /// No API key, or one that is not configured.
+    #[error("{0}")]
+    Unauthenticated(String),
+    /// A valid key whose role, or ownership of the session, does not allow the request.
+    #[error("{0}")]
+    Forbidden(String),
     #[error("{0}")]
     SessionNotFound(String),
     #[error("{0}")]
@@ -55,6 +61,8 @@ impl ApiError {
     pub fn status(&self) -> StatusCode {
         match self {
             Self::Malformed { .. } => StatusCode::BAD_REQUEST,
+            Self::Unauthenticated(_) => StatusCode::UNAUTHORIZED,
+            Self::Forbidden(_) => StatusCode::FORBIDDEN,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             Self::Invalid { .. } | Self::Unsupported { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             Self::SessionNotFound(_) | Self::RouteNotFound(_) | Self::SnapshotGone(_) => {
@@ -74,6 +82,8 @@ impl ApiError {
     pub fn slug(&self) -> &'static str {
         match self {
             Self::Malformed { .. } => "malformed-request",
+            Self::Unauthenticated(_) => "unauthenticated",
+            Self::Forbidden(_) => "forbidden",
             Self::PayloadTooLarge { .. } => "payload-too-large",
             Self::Invalid { .. } => "invalid-input",
             Self::Unsupported { .. } => "unsupported-option",
@@ -94,6 +104,8 @@ impl ApiError {
     pub fn title(&self) -> &'static str {
         match self {
             Self::Malformed { .. } => "Malformed request",
+            Self::Unauthenticated(_) => "Authentication required",
+            Self::Forbidden(_) => "Forbidden",
             Self::PayloadTooLarge { .. } => "Payload too large",
             Self::Invalid { .. } => "Invalid input",
             Self::Unsupported { .. } => "Unsupported option",
@@ -115,6 +127,8 @@ impl ApiError {
         use tonic::Code;
         match self {
             Self::Malformed { .. } | Self::Invalid { .. } => Code::InvalidArgument,
+            Self::Unauthenticated(_) => Code::Unauthenticated,
+            Self::Forbidden(_) => Code::PermissionDenied,
             Self::Unsupported { .. } => Code::Unimplemented,
             Self::PayloadTooLarge { .. } => Code::OutOfRange,
             Self::SessionNotFound(_) | Self::RouteNotFound(_) | Self::SnapshotGone(_) => {
@@ -215,6 +229,15 @@ impl ApiError {
     }
 }
 
+impl From<crate::auth::Denied> for ApiError {
+    fn from(e: crate::auth::Denied) -> Self {
+        match e {
+            crate::auth::Denied::Unauthenticated(s) => Self::Unauthenticated(s),
+            crate::auth::Denied::Forbidden(s) => Self::Forbidden(s),
+        }
+    }
+}
+
 impl From<PerceptionError> for ApiError {
     fn from(e: PerceptionError) -> Self {
         let field = Some(e.field().to_string());
@@ -255,6 +278,12 @@ impl IntoResponse for ApiError {
             && let Ok(v) = HeaderValue::from_str(&s.to_string())
         {
             resp.headers_mut().insert(header::RETRY_AFTER, v);
+        }
+        if matches!(self, Self::Unauthenticated(_)) {
+            resp.headers_mut().insert(
+                header::WWW_AUTHENTICATE,
+                HeaderValue::from_static("Bearer realm=\"sgnav\""),
+            );
         }
         resp.extensions_mut().insert(RejectedSlug(self.slug()));
         resp

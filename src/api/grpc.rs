@@ -1,10 +1,12 @@
 //! `sgnav.v1.Navigator` over tonic: the same registry calls as HTTP, plus the
 //! bidirectional `Navigate` stream.
 
+use super::auth::authorize_session;
 use super::error::ApiError;
 use super::grpc_convert as conv;
 use super::pb;
 use super::pb::navigator_server::Navigator;
+use crate::auth::{Access, Principal};
 use crate::metrics::RejectLabels;
 use crate::session::Registry;
 use crate::session::history::{DEFAULT_PAGE, MAX_PAGE};
@@ -18,13 +20,27 @@ pub struct NavigatorService {
     pub registry: Arc<Registry>,
 }
 
+/// The caller the authentication layer attached to the request.
+fn principal<T>(request: &Request<T>) -> Result<Principal, Status> {
+    request
+        .extensions()
+        .get::<Principal>()
+        .cloned()
+        .ok_or_else(|| ApiError::Unauthenticated("no caller identity".to_string()).to_status())
+}
+
 impl NavigatorService {
-    /// Restores the session from the store first if this process does not have it.
-    async fn load(&self, id: &str) -> Result<(), Status> {
-        self.registry
-            .load(id)
+    /// Restores the session from the store first if this process does not have it, and
+    /// checks that `who` may do `access` on it.
+    async fn authorize(&self, who: &Principal, access: Access, id: &str) -> Result<(), Status> {
+        authorize_session(&self.registry, who, access, id)
             .await
-            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))
+            .map_err(|e| self.reject(e))
+    }
+
+    fn check(&self, who: &Principal, access: Access) -> Result<(), Status> {
+        who.check(access, None)
+            .map_err(|e| self.reject(ApiError::from(e)))
     }
 
     fn retry_after_s(&self) -> u32 {
@@ -63,10 +79,12 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::CreateSessionRequest>,
     ) -> Result<Response<pb::Session>, Status> {
+        let who = principal(&request)?;
+        self.check(&who, Access::CreateSession)?;
         let req = conv::create_request(request.into_inner());
         let info = self
             .registry
-            .create(&req)
+            .create(&req, who.owner())
             .await
             .map_err(|e| self.reject(ApiError::from_create(e, self.retry_after_s())))?;
         Ok(Response::new(conv::session(&info)))
@@ -76,8 +94,9 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::GetSessionRequest>,
     ) -> Result<Response<pb::Session>, Status> {
+        let who = principal(&request)?;
         let id = request.into_inner().session_id;
-        self.load(&id).await?;
+        self.authorize(&who, Access::ReadSession, &id).await?;
         let handle = self
             .registry
             .get(&id)
@@ -89,11 +108,14 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::ListSessionsRequest>,
     ) -> Result<Response<pb::ListSessionsResponse>, Status> {
+        let who = principal(&request)?;
+        self.check(&who, Access::ListSessions)?;
         let include_recent = request.into_inner().include_recent;
         let sessions = self
             .registry
             .list(include_recent)
             .iter()
+            .filter(|s| who.sees(s.owner.as_deref()))
             .map(conv::session)
             .collect();
         Ok(Response::new(pb::ListSessionsResponse { sessions }))
@@ -103,8 +125,9 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::DeleteSessionRequest>,
     ) -> Result<Response<pb::DeleteSessionResponse>, Status> {
+        let who = principal(&request)?;
         let id = request.into_inner().session_id;
-        self.load(&id).await?;
+        self.authorize(&who, Access::DeleteSession, &id).await?;
         self.registry
             .delete(&id)
             .await
@@ -117,8 +140,11 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::SubmitFrameRequest>,
     ) -> Result<Response<pb::Decision>, Status> {
+        let who = principal(&request)?;
         let req = request.into_inner();
         tracing::Span::current().record("session_id", req.session_id.as_str());
+        self.authorize(&who, Access::WriteSession, &req.session_id)
+            .await?;
         let frame = req.frame.ok_or_else(|| {
             self.reject(ApiError::Malformed {
                 detail: "frame is required".to_string(),
@@ -138,8 +164,10 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::GetGraphRequest>,
     ) -> Result<Response<pb::SceneGraph>, Status> {
+        let who = principal(&request)?;
         let req = request.into_inner();
-        self.load(&req.session_id).await?;
+        self.authorize(&who, Access::ReadSession, &req.session_id)
+            .await?;
         let reject = |e| self.reject(ApiError::from_session(e, self.retry_after_s()));
         let graph = match req.version {
             Some(v) => conv::graph(&*self.registry.graph_at(&req.session_id, v).map_err(reject)?),
@@ -152,6 +180,7 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::ListDecisionsRequest>,
     ) -> Result<Response<pb::ListDecisionsResponse>, Status> {
+        let who = principal(&request)?;
         let req = request.into_inner();
         let limit = match req.limit {
             None => DEFAULT_PAGE,
@@ -163,7 +192,8 @@ impl Navigator for NavigatorService {
                 }));
             }
         };
-        self.load(&req.session_id).await?;
+        self.authorize(&who, Access::ReadSession, &req.session_id)
+            .await?;
         let page = self
             .registry
             .decisions(&req.session_id, req.after_seq, limit)
@@ -176,8 +206,10 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<pb::GetMapRequest>,
     ) -> Result<Response<pb::MapImage>, Status> {
+        let who = principal(&request)?;
         let req = request.into_inner();
-        self.load(&req.session_id).await?;
+        self.authorize(&who, Access::ReadSession, &req.session_id)
+            .await?;
         let reject = |e| self.reject(ApiError::from_session(e, self.retry_after_s()));
         let map = match req.step {
             Some(step) => {
@@ -208,6 +240,7 @@ impl Navigator for NavigatorService {
         &self,
         request: Request<Streaming<pb::NavigateRequest>>,
     ) -> Result<Response<Self::NavigateStream>, Status> {
+        let who = principal(&request)?;
         let mut inbound = request.into_inner();
         let registry = self.registry.clone();
         let shutdown = registry.streams_token();
@@ -232,6 +265,11 @@ impl Navigator for NavigatorService {
                     continue;
                 };
                 let seq = frame.seq;
+                if let Err(e) = authorize_session(&registry, &who, Access::WriteSession, &req.session_id).await {
+                    registry.metrics().rejected.get_or_create(&RejectLabels { problem: e.slug(), transport: "grpc" }).inc();
+                    yield Ok(pb::NavigateResponse { seq, result: Some(pb::navigate_response::Result::Problem(problem(&e))) });
+                    continue;
+                }
                 let raw = conv::raw_frame(frame);
                 let result = match registry.submit_frame(&req.session_id, &raw).await {
                     Ok(d) => pb::navigate_response::Result::Decision(conv::decision(&d)),

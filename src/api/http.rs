@@ -1,15 +1,17 @@
 //! HTTP routes. Handlers are stateless: they parse, route to the session registry, and
 //! map the answer; all session state lives in the actors.
 
+use super::auth::authorize_session;
 use super::dto::{FrameJson, Health, SessionList, raw_frame};
 use super::error::ApiError;
 use super::json::ApiJson;
 use super::sse;
+use crate::auth::{Access, Auth, Principal};
 use crate::session::history::{DEFAULT_PAGE, MAX_PAGE};
 use crate::session::{CreateSessionRequest, Registry};
 use axum::Router;
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{FromRequest, Path, Query, State};
+use axum::extract::{Extension, FromRequest, Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use std::collections::HashMap;
@@ -18,11 +20,22 @@ use std::sync::Arc;
 #[derive(Clone)]
 pub struct AppState {
     pub registry: Arc<Registry>,
+    pub auth: Arc<Auth>,
 }
 
 impl AppState {
     fn retry_after_s(&self) -> u32 {
         self.registry.config().session.retry_after_s
+    }
+
+    /// Restores session `id` if needed and checks `who` may do `access` on it.
+    pub(super) async fn authorize(
+        &self,
+        who: &Principal,
+        access: Access,
+        id: &str,
+    ) -> Result<(), ApiError> {
+        authorize_session(&self.registry, who, access, id).await
     }
 }
 
@@ -50,6 +63,7 @@ http_routes! {
     GET "/v1/sessions/{id}/decisions" => get_decisions,
     GET "/v1/sessions/{id}/map.png" => get_map,
     GET "/v1/sessions/{id}/events" => sse::session_events,
+    POST "/v1/sessions/{id}/events/ticket" => sse::events_ticket,
     GET "/v1/llm" => llm_status,
     GET "/healthz" => healthz,
     GET "/readyz" => readyz,
@@ -78,11 +92,13 @@ async fn method_not_allowed() -> ApiError {
 #[tracing::instrument(skip_all, fields(goal = %req.goal))]
 async fn create_session(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(req): ApiJson<CreateSessionRequest>,
 ) -> Result<Response, ApiError> {
+    who.check(Access::CreateSession, None)?;
     let info = st
         .registry
-        .create(&req)
+        .create(&req, who.owner())
         .await
         .map_err(|e| ApiError::from_create(e, st.retry_after_s()))?;
     let mut headers = HeaderMap::new();
@@ -122,27 +138,27 @@ fn query_value<T: std::str::FromStr>(
 
 async fn list_sessions(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     query: QueryParams,
 ) -> Result<axum::Json<SessionList>, ApiError> {
+    who.check(Access::ListSessions, None)?;
     let params = query_params(query)?;
     let include_recent =
         query_value::<bool>(&params, "include_recent", "true or false")?.unwrap_or(false);
-    Ok(axum::Json(SessionList {
-        sessions: st.registry.list(include_recent),
-    }))
+    let mut sessions = st.registry.list(include_recent);
+    sessions.retain(|s| who.sees(s.owner.as_deref()));
+    Ok(axum::Json(SessionList { sessions }))
 }
 
 /// `GET /v1/sessions/{id}/decisions?after_seq=N&limit=M`: one page of the history.
 #[tracing::instrument(skip_all, fields(session_id = %id))]
 async fn get_decisions(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     Path(id): Path<String>,
     query: QueryParams,
 ) -> Result<Response, ApiError> {
-    st.registry
-        .load(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    st.authorize(&who, Access::ReadSession, &id).await?;
     let params = query_params(query)?;
     let after_seq = query_value::<u64>(&params, "after_seq", "a non-negative integer")?;
     let limit = query_value::<usize>(&params, "limit", "an integer")?.unwrap_or(DEFAULT_PAGE);
@@ -163,12 +179,10 @@ async fn get_decisions(
 #[tracing::instrument(skip_all, fields(session_id = %id))]
 async fn get_session(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    st.registry
-        .load(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    st.authorize(&who, Access::ReadSession, &id).await?;
     let handle = st
         .registry
         .get(&id)
@@ -179,12 +193,10 @@ async fn get_session(
 #[tracing::instrument(skip_all, fields(session_id = %id))]
 async fn delete_session(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
-    st.registry
-        .load(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    st.authorize(&who, Access::DeleteSession, &id).await?;
     st.registry
         .delete(&id)
         .await
@@ -197,13 +209,11 @@ async fn delete_session(
 #[tracing::instrument(skip_all, fields(session_id = %id, seq))]
 async fn submit_frame(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     Path(id): Path<String>,
     request: axum::extract::Request,
 ) -> Result<Response, ApiError> {
-    st.registry
-        .load(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    st.authorize(&who, Access::WriteSession, &id).await?;
     let admission = st
         .registry
         .admit(&id)
@@ -225,13 +235,11 @@ async fn submit_frame(
 #[tracing::instrument(skip_all, fields(session_id = %id))]
 async fn get_graph(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     Path(id): Path<String>,
     query: QueryParams,
 ) -> Result<Response, ApiError> {
-    st.registry
-        .load(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    st.authorize(&who, Access::ReadSession, &id).await?;
     let params = query_params(query)?;
     let reject = |e| ApiError::from_session(e, st.retry_after_s());
     match query_value::<u64>(&params, "version", "a non-negative integer")? {
@@ -249,13 +257,11 @@ async fn get_graph(
 #[tracing::instrument(skip_all, fields(session_id = %id))]
 async fn get_map(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     Path(id): Path<String>,
     query: QueryParams,
 ) -> Result<Response, ApiError> {
-    st.registry
-        .load(&id)
-        .await
-        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    st.authorize(&who, Access::ReadSession, &id).await?;
     let params = query_params(query)?;
     let reject = |e| ApiError::from_session(e, st.retry_after_s());
     let mut headers = HeaderMap::new();
@@ -325,15 +331,26 @@ struct LlmStatus {
     pool: Option<crate::llm::PoolStatus>,
 }
 
-async fn llm_status(State(st): State<AppState>) -> axum::Json<LlmStatus> {
+async fn llm_status(
+    State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
+) -> Result<axum::Json<LlmStatus>, ApiError> {
+    who.check(Access::ReadLlm, None)?;
     let pool = st.registry.llm().map(|p| p.status());
-    axum::Json(LlmStatus {
+    Ok(axum::Json(LlmStatus {
         enabled: pool.is_some(),
         pool,
-    })
+    }))
 }
 
-async fn metrics(State(st): State<AppState>) -> Response {
+/// Open with `auth.metrics = "open"` (the layer then attaches no principal); otherwise
+/// a viewer or admin key.
+async fn metrics(State(st): State<AppState>, who: Option<Extension<Principal>>) -> Response {
+    if let Some(Extension(who)) = who
+        && let Err(e) = who.check(Access::ReadMetrics, None)
+    {
+        return ApiError::from(e).into_response();
+    }
     (
         [(
             header::CONTENT_TYPE,

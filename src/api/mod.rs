@@ -4,6 +4,7 @@
 // Input flows through here: index only with checks.
 #![deny(clippy::indexing_slicing)]
 
+pub mod auth;
 mod dashboard;
 pub mod dto;
 pub mod error;
@@ -62,8 +63,22 @@ pub async fn build_app(registry: Arc<Registry>) -> anyhow::Result<App> {
     let limit = registry.config().server.max_body_bytes;
     json::set_body_limit_hint(limit);
     let metrics = registry.metrics().clone();
+    let auth = Arc::new(crate::auth::Auth::from_config(&registry.config().auth)?);
+    if auth.enabled() {
+        tracing::info!(
+            keys = auth.keys.len(),
+            "authentication on: requests need an API key"
+        );
+    } else {
+        tracing::warn!("authentication off (no auth.keys): every caller is an admin");
+    }
+    let auth_state = auth::AuthState {
+        auth: auth.clone(),
+        metrics: metrics.clone(),
+    };
     let http = http::router(http::AppState {
         registry: registry.clone(),
+        auth,
     })
     .layer(axum::middleware::from_fn_with_state(
         metrics,
@@ -96,7 +111,11 @@ pub async fn build_app(registry: Arc<Registry>) -> anyhow::Result<App> {
             "/grpc.reflection.v1alpha.ServerReflection/{*method}",
             reflection_alpha,
         )
-        .merge(http);
+        .merge(http)
+        .layer(axum::middleware::from_fn_with_state(
+            auth_state,
+            auth::authenticate,
+        ));
     Ok(App { router, health })
 }
 

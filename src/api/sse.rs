@@ -4,8 +4,9 @@
 
 use super::error::ApiError;
 use super::http::AppState;
+use crate::auth::{Access, Principal};
 use crate::session::SessionEvent;
-use axum::extract::{Path, State};
+use axum::extract::{Extension, Path, State};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use std::convert::Infallible;
@@ -15,14 +16,36 @@ fn json_event(name: &str, value: &impl serde::Serialize) -> Option<Event> {
     Event::default().event(name).json_data(value).ok()
 }
 
-pub async fn session_events(
+/// `POST /v1/sessions/{id}/events/ticket`: a short-lived ticket that opens this
+/// session's event stream as `?ticket=`, for clients that cannot set headers (a browser's
+/// `EventSource`); see [`crate::auth::Tickets`].
+pub async fn events_ticket(
     State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
+    st.authorize(&who, Access::ReadSession, &id).await?;
     st.registry
-        .load(&id)
-        .await
+        .get(&id)
         .map_err(|e| ApiError::from_session(e, st.registry.config().session.retry_after_s))?;
+    let (ticket, expires_at_s) = st
+        .auth
+        .tickets
+        .issue(&who, &id, crate::session::unix_now_s())
+        .ok_or_else(|| ApiError::Internal("cannot sign a ticket".to_string()))?;
+    Ok(axum::Json(serde_json::json!({
+        "ticket": ticket,
+        "expires_at_s": expires_at_s,
+    }))
+    .into_response())
+}
+
+pub async fn session_events(
+    State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    st.authorize(&who, Access::ReadSession, &id).await?;
     let handle = st
         .registry
         .get(&id)

@@ -91,6 +91,7 @@ fn info(id: &str) -> SessionInfo {
         outcome: SessionOutcome::Found,
         close_reason: Some("deleted".into()),
         closed_at_s: Some(1.0),
+        owner: None,
     }
 }
 

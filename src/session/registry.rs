@@ -210,10 +210,12 @@ impl Registry {
         self.sessions.is_empty()
     }
 
-    /// Opens a session; with a store, its row is durable before this returns.
+    /// Opens a session owned by `owner` (the creating key's name; `None` with
+    /// authentication off); with a store, its row is durable before this returns.
     pub async fn create(
         self: &Arc<Self>,
         req: &CreateSessionRequest,
+        owner: Option<&str>,
     ) -> Result<SessionInfo, CreateError> {
         if self.is_draining() {
             return Err(SessionError::Draining.into());
@@ -232,11 +234,12 @@ impl Registry {
                     id: id.to_string(),
                     request_json,
                     created_at_s,
+                    owner: owner.map(str::to_string),
                 })
                 .await
                 .map_err(|e| SessionError::Storage(e.to_string()))?;
         }
-        let info = self.spawn(id, spec, created_at_s, Vec::new())?;
+        let info = self.spawn(id, spec, created_at_s, owner, Vec::new())?;
         self.metrics.sessions_created.inc();
         tracing::info!(session_id = %info.session_id, goal = %info.goal, "session created");
         Ok(info)
@@ -248,6 +251,7 @@ impl Registry {
         id: Arc<str>,
         spec: Arc<SessionSpec>,
         created_at_s: f64,
+        owner: Option<&str>,
         restore: Vec<StoredFrame>,
     ) -> Result<SessionInfo, CreateError> {
         let params = spec.nav_params(&self.cfg);
@@ -270,6 +274,7 @@ impl Registry {
             outcome: Default::default(),
             close_reason: None,
             closed_at_s: None,
+            owner: owner.map(str::to_string),
         };
         let (tx, rx) = mpsc::channel(self.cfg.session.mailbox_capacity);
         let (info_tx, info_rx) = watch::channel(info.clone());
@@ -353,6 +358,28 @@ impl Registry {
             tracing::info!(session_id = %id, reason, "session closed");
         });
         Ok(info)
+    }
+
+    /// Who owns session `id` (live, recently closed, or in the store, restoring it if
+    /// open there): the name of the key that created it, `None` if it was created with
+    /// authentication off. Unknown ids are `NotFound`.
+    pub async fn owner_of(self: &Arc<Self>, id: &str) -> Result<Option<String>, SessionError> {
+        self.load(id).await?;
+        if let Some(handle) = self.sessions.get(id) {
+            return Ok(handle.value().info.borrow().owner.clone());
+        }
+        if let Some(info) = self.history.closed_info(id) {
+            return Ok(info.owner);
+        }
+        if let Some(storage) = &self.storage
+            && let Some(stored) = storage
+                .session(id)
+                .await
+                .map_err(|e| SessionError::Storage(e.to_string()))?
+        {
+            return Ok(stored.owner);
+        }
+        Err(SessionError::NotFound(id.to_string()))
     }
 
     pub fn get(&self, id: &str) -> Result<SessionHandle, SessionError> {

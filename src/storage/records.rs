@@ -24,6 +24,8 @@ pub struct SessionRecord {
     /// configuration.
     pub request_json: String,
     pub created_at_s: f64,
+    /// The name of the key that created it (`None`: authentication was off).
+    pub owner: Option<String>,
 }
 
 /// One acknowledged frame and its decision, compressed.
@@ -76,6 +78,7 @@ pub struct StoredSession {
     pub closed_at_s: Option<f64>,
     pub close_reason: Option<String>,
     pub final_info: Option<SessionInfo>,
+    pub owner: Option<String>,
 }
 
 /// A frame's row as read back, still compressed (decoded on use).
@@ -148,6 +151,7 @@ pub(super) fn session_from_row(r: &AnyRow) -> Result<StoredSession, StorageError
         closed_at_s: r.try_get("closed_at_s")?,
         close_reason: r.try_get("close_reason")?,
         final_info,
+        owner: r.try_get("owner")?,
     })
 }
 

@@ -13,11 +13,12 @@ struct Migration {
     statements: &'static [&'static str],
 }
 
-const MIGRATIONS: &[Migration] = &[Migration {
-    version: 1,
-    description: "sessions and their frames",
-    statements: &[
-        "CREATE TABLE sessions (
+const MIGRATIONS: &[Migration] = &[
+    Migration {
+        version: 1,
+        description: "sessions and their frames",
+        statements: &[
+            "CREATE TABLE sessions (
             id TEXT PRIMARY KEY,
             request TEXT NOT NULL,
             created_at_s DOUBLE PRECISION NOT NULL,
@@ -25,7 +26,7 @@ const MIGRATIONS: &[Migration] = &[Migration {
             close_reason TEXT,
             final_info TEXT
         )",
-        "CREATE TABLE frames (
+            "CREATE TABLE frames (
             session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
             seq BIGINT NOT NULL,
             step BIGINT NOT NULL,
@@ -34,9 +35,15 @@ const MIGRATIONS: &[Migration] = &[Migration {
             decision BLOB_TYPE NOT NULL,
             PRIMARY KEY (session_id, seq)
         )",
-        "CREATE INDEX sessions_open ON sessions (closed_at_s)",
-    ],
-}];
+            "CREATE INDEX sessions_open ON sessions (closed_at_s)",
+        ],
+    },
+    Migration {
+        version: 2,
+        description: "the API key that owns each session",
+        statements: &["ALTER TABLE sessions ADD COLUMN owner TEXT"],
+    },
+];
 
 /// The newest schema this build knows.
 pub fn latest_version() -> i64 {

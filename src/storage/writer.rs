@@ -103,12 +103,13 @@ async fn commit(pool: &AnyPool, backend: Backend, batch: &[Write]) -> Result<(),
         match &w.op {
             Op::CreateSession(s) => {
                 sqlx::query(
-                    "INSERT INTO sessions (id, request, created_at_s) VALUES ($1, $2, $3) \
-                     ON CONFLICT (id) DO NOTHING",
+                    "INSERT INTO sessions (id, request, created_at_s, owner) \
+                     VALUES ($1, $2, $3, $4) ON CONFLICT (id) DO NOTHING",
                 )
                 .bind(&s.id)
                 .bind(&s.request_json)
                 .bind(s.created_at_s)
+                .bind(&s.owner)
                 .execute(&mut *tx)
                 .await?;
             }

@@ -18,6 +18,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
+use sgnav::api::pb;
 use world::{Robot, Room, View};
 
 pub struct TestServer {
@@ -324,5 +325,50 @@ pub async fn drive(
         decisions,
         collisions,
         robot,
+    }
+}
+
+/// Frame `seq` of `robot` in `room` as the gRPC message: f32 depth, exact masks.
+pub fn grpc_frame(seq: u64, robot: &Robot, room: &Room, k: &Intrinsics) -> pb::Frame {
+    let pose = robot.pose();
+    let view = room.render(k, &pose);
+    let p = pose.position();
+    let detections = room
+        .boxes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, b)| {
+            let mask: Vec<bool> = view.instance.iter().map(|&x| x == i as u32 + 1).collect();
+            (mask.iter().filter(|&&m| m).count() >= 30).then(|| {
+                let rle = sgnav_codec::encode_rle(&mask, k.height, k.width);
+                pb::Detection {
+                    label: b.label.clone(),
+                    score: 0.9,
+                    bbox: Vec::new(),
+                    mask: Some(pb::Mask {
+                        size: rle.size.to_vec(),
+                        counts: rle.counts,
+                    }),
+                }
+            })
+        })
+        .collect();
+    pb::Frame {
+        seq,
+        timestamp_s: seq as f64 * 0.1,
+        pose: Some(pb::Pose {
+            position: vec![f64::from(p.x), f64::from(p.y), f64::from(p.z)],
+            orientation: pose
+                .orientation_xyzw()
+                .iter()
+                .map(|&q| f64::from(q))
+                .collect(),
+        }),
+        depth: Some(pb::Image {
+            encoding: "f32_m".to_string(),
+            data: sgnav_codec::encode_f32_m(&view.depth_m),
+        }),
+        rgb: None,
+        detections,
     }
 }

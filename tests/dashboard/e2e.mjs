@@ -16,7 +16,7 @@
 
 import { readFileSync, rmSync } from 'node:fs';
 import { join } from 'node:path';
-import { CheckFailed, accessibility, ask, bigGraph, check, closeInput, frameTimes, launch, log, nodeScreenPosition, waitFor } from './lib.mjs';
+import { CheckFailed, accessibility, ask, bigGraph, check, closeInput, frameTimes, launch, loadChromium, log, nodeScreenPosition, waitFor } from './lib.mjs';
 
 const [base, sessionId, shotDir, bigId] = process.argv.slice(2);
 if (!base || !sessionId || !shotDir || !bigId) {
@@ -24,13 +24,7 @@ if (!base || !sessionId || !shotDir || !bigId) {
   process.exit(2);
 }
 
-let chromium;
-try {
-  ({ chromium } = await import('playwright-core'));
-} catch (e) {
-  console.error(`FAIL: npm package playwright-core is not installed in tests/dashboard/node_modules (${e.message}); run scripts/test.sh`);
-  process.exit(1);
-}
+const chromium = await loadChromium();
 
 const api = async (path) => (await fetch(`${base}${path}`)).json();
 const pageErrors = [];

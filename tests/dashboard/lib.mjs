@@ -60,6 +60,16 @@ export async function waitFor(page, what, fn, arg, describe) {
   }
 }
 
+// playwright-core's chromium, or exits with how to install it.
+export async function loadChromium() {
+  try {
+    return (await import('playwright-core')).chromium;
+  } catch (e) {
+    console.error(`FAIL: npm package playwright-core is not installed in tests/dashboard/node_modules (${e.message}); run scripts/test.sh`);
+    process.exit(1);
+  }
+}
+
 export async function launch(chromium) {
   const userDataDir = mkdtempSync(join(tmpdir(), 'sgnav-e2e-'));
   const context = await chromium.launchPersistentContext(userDataDir, {

@@ -159,7 +159,7 @@ def test_every_documented_slug_has_its_class() -> None:
         "malformed-request", "session-not-found", "route-not-found", "method-not-allowed",
         "stale-sequence", "payload-too-large", "invalid-input", "unsupported-option",
         "session-busy", "too-many-sessions", "session-failed", "internal", "draining",
-        "storage-unavailable",
+        "storage-unavailable", "unauthenticated", "forbidden",
     }  # fmt: skip
     classes = errors.problem_classes()
     assert set(classes) == documented == set(SLUG_STATUS)

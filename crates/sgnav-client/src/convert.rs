@@ -398,6 +398,7 @@ pub fn session_to_pb(i: &SessionInfo) -> pb::Session {
         outcome: i.outcome.as_str().to_string(),
         close_reason: i.close_reason.clone(),
         closed_at_s: i.closed_at_s,
+        owner: i.owner.clone(),
     }
 }
 
@@ -455,6 +456,7 @@ pub fn session_from_pb(s: pb::Session) -> Result<SessionInfo, ConvertError> {
         },
         close_reason: s.close_reason,
         closed_at_s: s.closed_at_s,
+        owner: s.owner,
     })
 }
 

@@ -329,6 +329,7 @@ fn session() -> SessionInfo {
         outcome: SessionOutcome::Found,
         close_reason: Some("deleted".into()),
         closed_at_s: Some(1.5e9 + 9.0),
+        owner: Some("r2".into()),
     }
 }
 

@@ -45,8 +45,14 @@ impl Registry {
                         ))
                     })?;
                     let frames = storage.all_frames(id).await.map_err(storage_err)?;
-                    self.spawn(Arc::from(id), Arc::new(spec), stored.created_at_s, frames)
-                        .map_err(|e| SessionError::Storage(format!("restoring {id}: {e}")))?;
+                    self.spawn(
+                        Arc::from(id),
+                        Arc::new(spec),
+                        stored.created_at_s,
+                        stored.owner.as_deref(),
+                        frames,
+                    )
+                    .map_err(|e| SessionError::Storage(format!("restoring {id}: {e}")))?;
                     self.get(id)?
                 }
             }

@@ -14,6 +14,7 @@ from ._retry import RetryEvent, RetryPolicy
 from .client import Client, Session
 from .errors import (
     DrainingError,
+    ForbiddenError,
     InternalServerError,
     InvalidDetectionError,
     InvalidInputError,
@@ -30,6 +31,7 @@ from .errors import (
     StorageUnavailableError,
     StaleSequenceError,
     TooManySessionsError,
+    UnauthenticatedError,
     UnsupportedOptionError,
 )
 from .types import (
@@ -64,6 +66,7 @@ __all__ = [
     "Decision",
     "Detection",
     "DrainingError",
+    "ForbiddenError",
     "EncodedImage",
     "Explanation",
     "FrontierInfo",
@@ -99,6 +102,7 @@ __all__ = [
     "Target",
     "Timings",
     "TooManySessionsError",
+    "UnauthenticatedError",
     "UnsupportedOptionError",
     "__version__",
 ]

@@ -78,6 +78,20 @@ class MalformedRequestError(ProblemError):
     slug = "malformed-request"
 
 
+class UnauthenticatedError(ProblemError):
+    """401 ``unauthenticated``: no API key, or one the server does not know (pass
+    ``api_key=`` to :class:`Client`)."""
+
+    slug = "unauthenticated"
+
+
+class ForbiddenError(ProblemError):
+    """403 ``forbidden``: the key's role, or the session's owner, does not allow this
+    (a robot key uses only the sessions it created)."""
+
+    slug = "forbidden"
+
+
 class SessionNotFoundError(ProblemError):
     """404 ``session-not-found``: unknown or closed session."""
 
@@ -161,6 +175,8 @@ _BY_SLUG: dict[str, type[ProblemError]] = {
     cls.slug: cls
     for cls in (
         MalformedRequestError,
+        UnauthenticatedError,
+        ForbiddenError,
         SessionNotFoundError,
         RouteNotFoundError,
         MethodNotAllowedError,
@@ -181,6 +197,8 @@ _BY_SLUG: dict[str, type[ProblemError]] = {
 # status carries only the type.
 SLUG_STATUS: dict[str, tuple[int, str]] = {
     "malformed-request": (400, "Malformed request"),
+    "unauthenticated": (401, "Authentication required"),
+    "forbidden": (403, "Forbidden"),
     "session-not-found": (404, "Session not found"),
     "route-not-found": (404, "Route not found"),
     "method-not-allowed": (405, "Method not allowed"),

@@ -137,6 +137,10 @@ pub struct SessionInfo {
     /// When the session closed, Unix seconds; absent while open.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closed_at_s: Option<f64>,
+    /// The name of the API key that created the session; absent when it was created
+    /// with authentication off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub owner: Option<String>,
 }
 
 /// `GET /v1/sessions`: live sessions by creation time; with `include_recent=true`,

@@ -1,7 +1,8 @@
 // The one module that talks to the service. Every request and event stream is built
-// here: `requestHeaders()` and `eventsUrl()` are the single place a viewer key would be
-// added once bearer-key auth lands (a header for fetch; EventSource cannot send headers,
-// so it would go in the URL or a cookie there).
+// here. With authentication on, the viewer key the user typed is kept for this tab only
+// (sessionStorage) and sent as `Authorization: Bearer`; an event stream, which
+// EventSource cannot give headers, is opened with a short-lived ticket from
+// POST /v1/sessions/{id}/events/ticket instead, so the key never appears in a URL.
 
 export class ApiError extends Error {
   constructor(status, message) {
@@ -10,9 +11,43 @@ export class ApiError extends Error {
   }
 }
 
+const KEY_ITEM = 'sgnav.api_key';
+
+function storedKey() {
+  try {
+    return sessionStorage.getItem(KEY_ITEM) || '';
+  } catch (_) {
+    return '';
+  }
+}
+
+// Shows the key form (once per page); the page reloads after a key is entered.
+function askForKey(message) {
+  const form = document.getElementById('key-form');
+  if (!form || !form.hidden) return;
+  const why = document.getElementById('key-why');
+  if (why) why.textContent = message;
+  form.hidden = false;
+  form.onsubmit = (ev) => {
+    ev.preventDefault();
+    const input = document.getElementById('key-input');
+    const key = input ? input.value.trim() : '';
+    if (!key) return;
+    try {
+      sessionStorage.setItem(KEY_ITEM, key);
+    } catch (_) {
+      // storage refused: the key cannot be kept
+    }
+    location.reload();
+  };
+  const input = document.getElementById('key-input');
+  if (input) input.focus();
+}
+
 // Headers of every request the dashboard makes.
 function requestHeaders(accept) {
-  return { accept };
+  const key = storedKey();
+  return key ? { accept, authorization: `Bearer ${key}` } : { accept };
 }
 
 async function problemOf(resp) {
@@ -26,14 +61,22 @@ async function problemOf(resp) {
   return new ApiError(resp.status, detail || `HTTP ${resp.status} ${resp.statusText}`.trim());
 }
 
-export async function request(path, accept = 'application/json') {
+export async function request(path, accept = 'application/json', method = 'GET') {
   let resp;
   try {
-    resp = await fetch(path, { cache: 'no-store', headers: requestHeaders(accept) });
+    resp = await fetch(path, { method, cache: 'no-store', headers: requestHeaders(accept) });
   } catch (e) {
     throw new ApiError(0, 'cannot reach the service');
   }
-  if (!resp.ok) throw await problemOf(resp);
+  if (!resp.ok) {
+    const problem = await problemOf(resp);
+    if (resp.status === 401) {
+      askForKey(storedKey()
+        ? `The key was refused (${problem.message}). Enter a viewer key.`
+        : 'This service needs an API key. Enter a viewer key; it is kept for this tab only.');
+    }
+    throw problem;
+  }
   return resp;
 }
 
@@ -66,11 +109,11 @@ export async function getMetricsText() {
   return resp.text();
 }
 
-// The URL of a session's event stream.
-function eventsUrl(id) {
-  return sessionPath(id, '/events');
-}
-
-export function openEvents(id) {
-  return new EventSource(eventsUrl(id));
+// A session's event stream; with a key, through a ticket (EventSource sends no headers).
+export async function openEvents(id) {
+  const url = sessionPath(id, '/events');
+  if (!storedKey()) return new EventSource(url);
+  const resp = await request(sessionPath(id, '/events/ticket'), 'application/json', 'POST');
+  const body = await resp.json();
+  return new EventSource(`${url}?ticket=${encodeURIComponent(body.ticket)}`);
 }

@@ -2,7 +2,7 @@
 // (frames/s, decision latency per stage, LLM latency and cache hit rate) and /v1/llm
 // (queue depth, breakers per endpoint, each session's share of LLM dispatches).
 
-import { getLlm, getMetricsText } from './api.js';
+import { ApiError, getLlm, getMetricsText } from './api.js';
 import { $, DASH, clear, el, fmtCount, notice, setConn, setCrumbs, shortId, showView } from './dom.js';
 import { chartsLibrary, createChart } from './charts.js';
 import { counterSum, histograms, parseMetrics, quantileBetween } from './metrics.js';
@@ -62,8 +62,10 @@ export function fleetView() {
   }
 
   function renderLlm(now, status) {
-    const enabled = !!status?.enabled;
-    $('#llm-disabled').hidden = enabled;
+    const forbidden = !!status?.forbidden;
+    const enabled = !forbidden && !!status?.enabled;
+    $('#llm-forbidden').hidden = !forbidden;
+    $('#llm-disabled').hidden = enabled || forbidden;
     $('#llm-body').hidden = !enabled;
     if (!enabled) return;
     const queue = status.queue || {};
@@ -122,10 +124,20 @@ export function fleetView() {
     $('#llm-share-total').textContent = total > 0 ? `${total} dispatched in all` : DASH;
   }
 
+  // The LLM pool's details are for admin keys; a viewer key sees a note instead.
+  async function getLlmOrForbidden() {
+    try {
+      return await getLlm();
+    } catch (e) {
+      if (e instanceof ApiError && e.status === 403) return { forbidden: true };
+      throw e;
+    }
+  }
+
   async function tick() {
     const now = Date.now() / 1000;
     try {
-      const [text, llm] = await Promise.all([getMetricsText(), getLlm()]);
+      const [text, llm] = await Promise.all([getMetricsText(), getLlmOrForbidden()]);
       if (stopped) return;
       const samples = parseMetrics(text);
       fleetSample(now, samples);

@@ -67,7 +67,7 @@ class CreateSessionRequest(_message.Message):
     def __init__(self, goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ...) -> None: ...
 
 class Session(_message.Message):
-    __slots__ = ("session_id", "goal", "camera", "agent", "options", "state", "step", "mode", "last_seq", "created_at_s", "last_decision_at_s", "error", "frames", "llm_calls", "reasoning_chains", "reasoning_cache_hits", "goal_label", "reasoning", "outcome", "close_reason", "closed_at_s")
+    __slots__ = ("session_id", "goal", "camera", "agent", "options", "state", "step", "mode", "last_seq", "created_at_s", "last_decision_at_s", "error", "frames", "llm_calls", "reasoning_chains", "reasoning_cache_hits", "goal_label", "reasoning", "outcome", "close_reason", "closed_at_s", "owner")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     GOAL_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FIELD_NUMBER: _ClassVar[int]
@@ -89,6 +89,7 @@ class Session(_message.Message):
     OUTCOME_FIELD_NUMBER: _ClassVar[int]
     CLOSE_REASON_FIELD_NUMBER: _ClassVar[int]
     CLOSED_AT_S_FIELD_NUMBER: _ClassVar[int]
+    OWNER_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     goal: str
     camera: Camera
@@ -110,7 +111,8 @@ class Session(_message.Message):
     outcome: str
     close_reason: str
     closed_at_s: float
-    def __init__(self, session_id: _Optional[str] = ..., goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ..., state: _Optional[str] = ..., step: _Optional[int] = ..., mode: _Optional[str] = ..., last_seq: _Optional[int] = ..., created_at_s: _Optional[float] = ..., last_decision_at_s: _Optional[float] = ..., error: _Optional[str] = ..., frames: _Optional[int] = ..., llm_calls: _Optional[int] = ..., reasoning_chains: _Optional[int] = ..., reasoning_cache_hits: _Optional[int] = ..., goal_label: _Optional[str] = ..., reasoning: _Optional[_Union[ReasoningStats, _Mapping]] = ..., outcome: _Optional[str] = ..., close_reason: _Optional[str] = ..., closed_at_s: _Optional[float] = ...) -> None: ...
+    owner: str
+    def __init__(self, session_id: _Optional[str] = ..., goal: _Optional[str] = ..., camera: _Optional[_Union[Camera, _Mapping]] = ..., agent: _Optional[_Union[Agent, _Mapping]] = ..., options: _Optional[_Union[SessionOptions, _Mapping]] = ..., state: _Optional[str] = ..., step: _Optional[int] = ..., mode: _Optional[str] = ..., last_seq: _Optional[int] = ..., created_at_s: _Optional[float] = ..., last_decision_at_s: _Optional[float] = ..., error: _Optional[str] = ..., frames: _Optional[int] = ..., llm_calls: _Optional[int] = ..., reasoning_chains: _Optional[int] = ..., reasoning_cache_hits: _Optional[int] = ..., goal_label: _Optional[str] = ..., reasoning: _Optional[_Union[ReasoningStats, _Mapping]] = ..., outcome: _Optional[str] = ..., close_reason: _Optional[str] = ..., closed_at_s: _Optional[float] = ..., owner: _Optional[str] = ...) -> None: ...
 
 class ReasoningStats(_message.Message):
     __slots__ = ("llm_calls", "llm_questions", "llm_answered", "llm_cache_hits", "llm_failed", "llm_fallbacks", "llm_stand_in_scores", "uncached_protocol_requests", "chains_run", "cache_hits", "cache_hit_rate")

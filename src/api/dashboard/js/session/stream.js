@@ -56,10 +56,26 @@ export function createStream(ctx, on) {
     }
   }
 
-  function connect() {
+  async function connect() {
     if (!ctx.alive()) return;
     setConn(es ? 'reconnecting' : 'connecting');
-    const source = openEvents(id);
+    let source;
+    try {
+      source = await openEvents(id);
+    } catch (e) {
+      if (!ctx.alive()) return;
+      if (e instanceof ApiError && e.status === 404) {
+        on.closed(null);
+        return;
+      }
+      notice('sse', `Cannot open the live event stream: ${e.message}. Retrying…`);
+      ctx.later(connect, RETRY_MS);
+      return;
+    }
+    if (!ctx.alive()) {
+      source.close();
+      return;
+    }
     es = source;
     source.onopen = () => {
       if (!ctx.alive()) return;
@@ -83,7 +99,10 @@ export function createStream(ctx, on) {
       const gone = await checkGone();
       if (gone || !ctx.alive()) return;
       notice('sse', 'The live event stream was interrupted. Reconnecting…');
-      if (source.readyState === EventSource.CLOSED) ctx.later(connect, RETRY_MS);
+      // A ticket is good for one connection: reconnect with a new one rather than let
+      // EventSource retry the old URL.
+      source.close();
+      ctx.later(connect, RETRY_MS);
     };
   }
 
