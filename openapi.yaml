@@ -26,6 +26,7 @@ info:
     route-not-found (404), snapshot-gone (404), method-not-allowed (405), stale-sequence (409),
     payload-too-large (413), invalid-input (422), unsupported-option (422),
     session-busy (429, Retry-After), too-many-sessions (429, Retry-After),
+    quota-exceeded (429, Retry-After: the key's live sessions or frame rate),
     session-failed (500), internal (500), draining (503),
     storage-unavailable (503, Retry-After: the session store did not take the record; nothing
     was acknowledged, so re-sending the same request is safe).

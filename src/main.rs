@@ -85,6 +85,7 @@ fn new_key(role: &str, name: &str) -> anyhow::Result<()> {
             name: name.to_string(),
             role,
             hash: sgnav::auth::KeyHash::of("probe").to_config(),
+            quota: None,
         }],
         ..Default::default()
     };

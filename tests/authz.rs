@@ -14,7 +14,7 @@ use common::{TestServer, camera, frame_json, session_body};
 use serde_json::Value;
 use sgnav::api::pb;
 use sgnav::api::pb::navigator_client::NavigatorClient;
-use sgnav::auth::{KeyConfig, KeyHash, Role};
+use sgnav::auth::{KeyConfig, Role};
 use std::collections::BTreeMap;
 use tonic::Code;
 use tonic::transport::Channel;
@@ -55,11 +55,7 @@ fn keys() -> Vec<KeyConfig> {
         ("ops", Role::Admin, ADMIN),
     ]
     .iter()
-    .map(|(name, role, key)| KeyConfig {
-        name: name.to_string(),
-        role: *role,
-        hash: KeyHash::of(key).to_config(),
-    })
+    .map(|(name, role, key)| common::key_config(name, *role, key))
     .collect()
 }
 
@@ -257,23 +253,6 @@ fn req<T>(msg: T, key: Option<&str>) -> tonic::Request<T> {
     r
 }
 
-fn create_request() -> pb::CreateSessionRequest {
-    pb::CreateSessionRequest {
-        goal: "bed".to_string(),
-        camera: Some(pb::Camera {
-            width: common::W,
-            height: common::H,
-            hfov_deg: Some(79.0),
-            ..Default::default()
-        }),
-        agent: None,
-        options: Some(pb::SessionOptions {
-            policy: Some("fbe".to_string()),
-            ..Default::default()
-        }),
-    }
-}
-
 fn grpc_frame() -> pb::Frame {
     common::grpc_frame(
         1,
@@ -296,7 +275,7 @@ async fn call_grpc(
     match method {
         "CreateSession" => (
             code(
-                grpc.create_session(req(create_request(), key))
+                grpc.create_session(req(common::grpc_create_request("bed"), key))
                     .await
                     .map(|_| ()),
             ),

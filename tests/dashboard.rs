@@ -313,14 +313,7 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     let llm = llm_stub::start().await;
     let llm_url = llm.base_url.clone();
     let server = TestServer::start(move |cfg| {
-        cfg.llm.endpoints = vec![sgnav::llm::EndpointConfig {
-            name: Some("stub".into()),
-            base_url: llm_url,
-            model: "stub".into(),
-            api_key: None,
-            dialect: sgnav::llm::Dialect::JsonObject,
-            max_concurrent: 2,
-        }];
+        cfg.llm.endpoints = vec![common::stub_endpoint(llm_url)];
     })
     .await;
     let client = reqwest::Client::new();
@@ -453,11 +446,7 @@ async fn dashboard_asks_for_a_viewer_key_and_streams_with_a_ticket() {
             ("dash", sgnav::auth::Role::Viewer, VIEWER),
         ]
         .iter()
-        .map(|(name, role, key)| sgnav::auth::KeyConfig {
-            name: name.to_string(),
-            role: *role,
-            hash: sgnav::auth::KeyHash::of(key).to_config(),
-        })
+        .map(|(name, role, key)| common::key_config(name, *role, key))
         .collect();
     })
     .await;

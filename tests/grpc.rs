@@ -8,7 +8,7 @@
 mod common;
 
 use common::world::{Robot, Room};
-use common::{TestServer, camera, grpc_frame as frame};
+use common::{TestServer, camera, grpc_create_request as create_request, grpc_frame as frame};
 use sgnav::api::pb;
 use sgnav::api::pb::navigator_client::NavigatorClient;
 use tokio_stream::StreamExt;
@@ -20,24 +20,6 @@ async fn client(server: &TestServer) -> NavigatorClient<Channel> {
         .await
         .expect("grpc connect")
 }
-
-fn create_request(goal: &str) -> pb::CreateSessionRequest {
-    pb::CreateSessionRequest {
-        goal: goal.to_string(),
-        camera: Some(pb::Camera {
-            width: common::W,
-            height: common::H,
-            hfov_deg: Some(79.0),
-            ..Default::default()
-        }),
-        agent: None,
-        options: Some(pb::SessionOptions {
-            policy: Some("fbe".to_string()),
-            ..Default::default()
-        }),
-    }
-}
-
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn navigate_stream_finds_the_goal_and_reports_bad_frames_in_band() {

@@ -512,3 +512,69 @@ async fn an_unknown_storage_url_is_refused_at_start() {
         Ok(None)
     ));
 }
+
+/// A restored session keeps its owner and its LLM budget: after a restart the key that
+/// created it still uses it, another robot's key is still refused, and the stored row
+/// carries both.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ownership_survives_a_restart() {
+    use sgnav::auth::Role;
+    const R1: &str = "sgk_storage_owner";
+    const R2: &str = "sgk_storage_other";
+    let (url, dir) = sqlite_url("owner");
+    let cfg = |url: String| {
+        move |c: &mut sgnav::config::Config| {
+            c.storage.url = url;
+            let mut r1 = common::key_config("r1", Role::Robot, R1);
+            r1.quota = Some(sgnav::auth::Quota {
+                llm_questions_per_session: 7,
+                ..Default::default()
+            });
+            c.auth.keys = vec![r1, common::key_config("r2", Role::Robot, R2)];
+        }
+    };
+    let client = reqwest::Client::new();
+    let first = TestServer::start(cfg(url.clone())).await;
+    let resp = client
+        .post(first.url("/v1/sessions"))
+        .bearer_auth(R1)
+        .json(&bed_session_body("fbe", 50))
+        .send()
+        .await
+        .expect("create");
+    assert_eq!(resp.status(), 201);
+    let id = resp.json::<Value>().await.expect("json")["session_id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    first.stop().await.expect("stop first");
+
+    let storage = sgnav::storage::Storage::open(
+        &sgnav::storage::StorageConfig {
+            url: url.clone(),
+            ..Default::default()
+        },
+        Default::default(),
+    )
+    .await
+    .expect("open store")
+    .expect("a store");
+    let row = storage.session(&id).await.expect("read").expect("row");
+    assert_eq!(row.owner.as_deref(), Some("r1"));
+    assert_eq!(row.llm_question_budget, Some(7));
+
+    let second = TestServer::start(cfg(url.clone())).await;
+    let get = |key: &'static str| {
+        client
+            .get(second.url(&format!("/v1/sessions/{id}")))
+            .bearer_auth(key)
+            .send()
+    };
+    let other = get(R2).await.expect("get");
+    assert_eq!(other.status(), 403, "another robot, after the restart");
+    let mine = get(R1).await.expect("get");
+    assert_eq!(mine.status(), 200);
+    assert_eq!(mine.json::<Value>().await.expect("json")["owner"], "r1");
+    second.stop().await.expect("stop second");
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -126,6 +126,27 @@ pub async fn authenticate(State(st): State<AuthState>, mut req: Request, next: N
     }
 }
 
+/// The limits of `who`'s key for a session it creates.
+pub fn creator(who: &Principal) -> crate::session::Creator<'_> {
+    crate::session::Creator {
+        owner: who.owner(),
+        max_sessions: who.max_sessions(),
+        llm_question_budget: who.llm_question_budget(),
+    }
+}
+
+/// Checks `who` may send a frame to session `id`, then takes the frame from its key's
+/// rate (429 `quota-exceeded` with the wait when over it).
+pub async fn authorize_frame(
+    registry: &Arc<Registry>,
+    who: &Principal,
+    id: &str,
+) -> Result<(), ApiError> {
+    authorize_session(registry, who, Access::WriteSession, id).await?;
+    who.take_frame()
+        .map_err(|wait_s| ApiError::frame_rate(who, wait_s))
+}
+
 /// Restores session `id` if the store has it, then checks that `who` may do `access` on
 /// it: robots only on the sessions they created. An unknown id is 404 (after the role
 /// check for viewers and admins, after the owner lookup for robots).

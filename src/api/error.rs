@@ -45,6 +45,9 @@ pub enum ApiError {
     SessionBusy { detail: String, retry_after_s: u32 },
     #[error("{detail}")]
     TooManySessions { detail: String, retry_after_s: u32 },
+    /// The key is over one of its quotas (sessions or frame rate); other keys are not.
+    #[error("{detail}")]
+    QuotaExceeded { detail: String, retry_after_s: u32 },
     #[error("the server is shutting down; retry against another instance")]
     Draining,
     #[error("{0}")]
@@ -70,9 +73,9 @@ impl ApiError {
             }
             Self::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
             Self::StaleSequence(_) => StatusCode::CONFLICT,
-            Self::SessionBusy { .. } | Self::TooManySessions { .. } => {
-                StatusCode::TOO_MANY_REQUESTS
-            }
+            Self::SessionBusy { .. }
+            | Self::TooManySessions { .. }
+            | Self::QuotaExceeded { .. } => StatusCode::TOO_MANY_REQUESTS,
             Self::Draining | Self::StorageUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             Self::SessionFailed(_) | Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -94,6 +97,7 @@ impl ApiError {
             Self::StaleSequence(_) => "stale-sequence",
             Self::SessionBusy { .. } => "session-busy",
             Self::TooManySessions { .. } => "too-many-sessions",
+            Self::QuotaExceeded { .. } => "quota-exceeded",
             Self::Draining => "draining",
             Self::StorageUnavailable(_) => "storage-unavailable",
             Self::SessionFailed(_) => "session-failed",
@@ -116,6 +120,7 @@ impl ApiError {
             Self::StaleSequence(_) => "Stale frame sequence number",
             Self::SessionBusy { .. } => "Session busy",
             Self::TooManySessions { .. } => "Too many sessions",
+            Self::QuotaExceeded { .. } => "Quota exceeded",
             Self::Draining => "Server draining",
             Self::StorageUnavailable(_) => "Storage unavailable",
             Self::SessionFailed(_) => "Session failed",
@@ -136,7 +141,9 @@ impl ApiError {
             }
             Self::MethodNotAllowed => Code::Unimplemented,
             Self::StaleSequence(_) => Code::Aborted,
-            Self::SessionBusy { .. } | Self::TooManySessions { .. } => Code::ResourceExhausted,
+            Self::SessionBusy { .. }
+            | Self::TooManySessions { .. }
+            | Self::QuotaExceeded { .. } => Code::ResourceExhausted,
             Self::Draining | Self::StorageUnavailable(_) => Code::Unavailable,
             Self::SessionFailed(_) | Self::Internal(_) => Code::Internal,
         }
@@ -154,7 +161,8 @@ impl ApiError {
     fn retry_after_s(&self) -> Option<u32> {
         match self {
             Self::SessionBusy { retry_after_s, .. }
-            | Self::TooManySessions { retry_after_s, .. } => Some(*retry_after_s),
+            | Self::TooManySessions { retry_after_s, .. }
+            | Self::QuotaExceeded { retry_after_s, .. } => Some(*retry_after_s),
             Self::Draining | Self::StorageUnavailable(_) => Some(1),
             _ => None,
         }
@@ -203,6 +211,10 @@ impl ApiError {
                 detail: e.to_string(),
                 retry_after_s,
             },
+            SessionError::OwnerQuota { .. } => Self::QuotaExceeded {
+                detail: e.to_string(),
+                retry_after_s,
+            },
             SessionError::Draining => Self::Draining,
             SessionError::Storage(_) => Self::StorageUnavailable(e.to_string()),
             SessionError::SnapshotGone(_) => Self::SnapshotGone(e.to_string()),
@@ -225,6 +237,19 @@ impl ApiError {
             CreateError::Spec(s) => Self::from(s),
             CreateError::Session(s) => Self::from_session(s, retry_after_s),
             CreateError::Internal(s) => Self::Internal(s),
+        }
+    }
+}
+
+impl ApiError {
+    /// A frame over its key's rate: `wait_s` until the next one is allowed.
+    pub fn frame_rate(who: &crate::auth::Principal, wait_s: f64) -> Self {
+        Self::QuotaExceeded {
+            detail: format!(
+                "key {:?} is over its frame rate of {} per second; retry in {:.2} s",
+                who.name, who.quota.frames_per_s, wait_s
+            ),
+            retry_after_s: wait_s.ceil().clamp(1.0, f64::from(u32::MAX)) as u32,
         }
     }
 }

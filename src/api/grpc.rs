@@ -1,7 +1,7 @@
 //! `sgnav.v1.Navigator` over tonic: the same registry calls as HTTP, plus the
 //! bidirectional `Navigate` stream.
 
-use super::auth::authorize_session;
+use super::auth::{authorize_frame, authorize_session, creator};
 use super::error::ApiError;
 use super::grpc_convert as conv;
 use super::pb;
@@ -84,7 +84,7 @@ impl Navigator for NavigatorService {
         let req = conv::create_request(request.into_inner());
         let info = self
             .registry
-            .create(&req, who.owner())
+            .create(&req, creator(&who))
             .await
             .map_err(|e| self.reject(ApiError::from_create(e, self.retry_after_s())))?;
         Ok(Response::new(conv::session(&info)))
@@ -143,8 +143,9 @@ impl Navigator for NavigatorService {
         let who = principal(&request)?;
         let req = request.into_inner();
         tracing::Span::current().record("session_id", req.session_id.as_str());
-        self.authorize(&who, Access::WriteSession, &req.session_id)
-            .await?;
+        authorize_frame(&self.registry, &who, &req.session_id)
+            .await
+            .map_err(|e| self.reject(e))?;
         let frame = req.frame.ok_or_else(|| {
             self.reject(ApiError::Malformed {
                 detail: "frame is required".to_string(),
@@ -265,7 +266,7 @@ impl Navigator for NavigatorService {
                     continue;
                 };
                 let seq = frame.seq;
-                if let Err(e) = authorize_session(&registry, &who, Access::WriteSession, &req.session_id).await {
+                if let Err(e) = authorize_frame(&registry, &who, &req.session_id).await {
                     registry.metrics().rejected.get_or_create(&RejectLabels { problem: e.slug(), transport: "grpc" }).inc();
                     yield Ok(pb::NavigateResponse { seq, result: Some(pb::navigate_response::Result::Problem(problem(&e))) });
                     continue;

@@ -1,7 +1,7 @@
 //! HTTP routes. Handlers are stateless: they parse, route to the session registry, and
 //! map the answer; all session state lives in the actors.
 
-use super::auth::authorize_session;
+use super::auth::{authorize_frame, authorize_session, creator};
 use super::dto::{FrameJson, Health, SessionList, raw_frame};
 use super::error::ApiError;
 use super::json::ApiJson;
@@ -98,7 +98,7 @@ async fn create_session(
     who.check(Access::CreateSession, None)?;
     let info = st
         .registry
-        .create(&req, who.owner())
+        .create(&req, creator(&who))
         .await
         .map_err(|e| ApiError::from_create(e, st.retry_after_s()))?;
     let mut headers = HeaderMap::new();
@@ -213,7 +213,7 @@ async fn submit_frame(
     Path(id): Path<String>,
     request: axum::extract::Request,
 ) -> Result<Response, ApiError> {
-    st.authorize(&who, Access::WriteSession, &id).await?;
+    authorize_frame(&st.registry, &who, &id).await?;
     let admission = st
         .registry
         .admit(&id)

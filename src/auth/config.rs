@@ -4,6 +4,7 @@
 
 use super::Role;
 use super::keys::KeyHash;
+use super::quota::Quota;
 use serde::{Deserialize, Serialize};
 
 /// One API key as configured: never the key itself, only its hash.
@@ -15,6 +16,9 @@ pub struct KeyConfig {
     pub role: Role,
     /// `sha256:<64 hex digits>`, as `sgnav keys new` prints it.
     pub hash: String,
+    /// This key's limits, replacing `auth.quota` for it (fields left out: no limit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quota: Option<Quota>,
 }
 
 /// Who may read `/metrics`.
@@ -37,6 +41,9 @@ pub struct AuthConfig {
     /// read once at start-up.
     pub keys_file: Option<String>,
     pub metrics: MetricsAccess,
+    /// Every key's limits unless its entry has its own `quota`: `max_sessions`,
+    /// `frames_per_s`, `frame_burst`, `llm_questions_per_session` (0: no limit).
+    pub quota: Quota,
     /// How long a ticket for `GET /v1/sessions/{id}/events?ticket=` may be redeemed.
     pub ticket_ttl_s: f64,
     /// Serve on a non-loopback address with no keys (everyone is admin). Off by default;
@@ -50,6 +57,7 @@ impl Default for AuthConfig {
             keys: Vec::new(),
             keys_file: None,
             metrics: MetricsAccess::Key,
+            quota: Quota::default(),
             ticket_ttl_s: 60.0,
             insecure: false,
         }
@@ -92,7 +100,11 @@ impl AuthConfig {
             if let Err(e) = KeyHash::parse(&k.hash) {
                 bad.push(format!("auth.keys[{i}].hash: {e}"));
             }
+            if let Some(q) = &k.quota {
+                bad.extend(q.problems(&format!("auth.keys[{i}].quota")));
+            }
         }
+        bad.extend(self.quota.problems("auth.quota"));
         if !(self.ticket_ttl_s.is_finite() && self.ticket_ttl_s > 0.0) {
             bad.push(format!(
                 "auth.ticket_ttl_s must be a positive number, got {}",

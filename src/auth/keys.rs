@@ -4,6 +4,7 @@
 //! constant time, without stopping at the first match.
 
 use super::config::{AuthConfig, KeyConfig, KeysFile, check_name};
+use super::quota::{FrameBucket, Quota};
 use super::{AuthConfigError, Principal, Role};
 use base64::Engine;
 use sha2::{Digest, Sha256};
@@ -61,6 +62,8 @@ struct Entry {
     name: Arc<str>,
     role: Role,
     hash: KeyHash,
+    quota: Quota,
+    frames: Option<Arc<FrameBucket>>,
 }
 
 /// The configured keys; empty means authentication is off.
@@ -103,10 +106,13 @@ impl KeyRing {
                     k.name
                 )));
             }
+            let quota = k.quota.unwrap_or(cfg.quota);
             entries.push(Entry {
                 name: Arc::from(k.name.as_str()),
                 role: k.role,
                 hash,
+                frames: FrameBucket::new(&quota).map(Arc::new),
+                quota,
             });
         }
         Ok(Self { entries })
@@ -133,6 +139,8 @@ impl KeyRing {
             name: e.name.clone(),
             role: e.role,
             keyed: true,
+            quota: e.quota,
+            frames: e.frames.clone(),
         })
     }
 }
@@ -157,6 +165,7 @@ mod tests {
                     name: name.to_string(),
                     role: *role,
                     hash: KeyHash::of(key).to_config(),
+                    quota: None,
                 })
                 .collect(),
             ..AuthConfig::default()
@@ -208,6 +217,7 @@ mod tests {
                         name: n.to_string(),
                         role: Role::Viewer,
                         hash: KeyHash::of(k).to_config(),
+                        quota: None,
                     })
                     .collect(),
                 ..AuthConfig::default()

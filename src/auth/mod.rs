@@ -6,11 +6,13 @@
 mod config;
 mod keys;
 mod policy;
+mod quota;
 mod ticket;
 
 pub use config::{AuthConfig, KeyConfig, MetricsAccess};
 pub use keys::{KEY_PREFIX, KeyHash, KeyRing, new_key};
 pub use policy::{Access, Denied};
+pub use quota::{FrameBucket, Quota};
 pub use ticket::Tickets;
 
 use serde::{Deserialize, Serialize};
@@ -49,7 +51,7 @@ impl Role {
 }
 
 /// The caller of one request, as authenticated.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Clone)]
 pub struct Principal {
     /// The key's configured name; `anonymous` with authentication off.
     pub name: Arc<str>,
@@ -57,16 +59,61 @@ pub struct Principal {
     /// False when authentication is off: the caller is then treated as an admin and
     /// the sessions it creates have no owner.
     pub keyed: bool,
+    /// The key's limits (none with authentication off, or for a ticket).
+    pub quota: Quota,
+    /// The key's frame-rate bucket, shared by all its requests; `None`: no rate limit.
+    pub frames: Option<Arc<FrameBucket>>,
+}
+
+impl PartialEq for Principal {
+    fn eq(&self, other: &Self) -> bool {
+        (self.name.as_ref(), self.role, self.keyed)
+            == (other.name.as_ref(), other.role, other.keyed)
+    }
+}
+
+impl std::fmt::Debug for Principal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Principal")
+            .field("name", &self.name)
+            .field("role", &self.role)
+            .field("keyed", &self.keyed)
+            .finish_non_exhaustive()
+    }
 }
 
 impl Principal {
+    /// A caller with `role` and no limits (tickets; tests).
+    pub fn new(name: &str, role: Role, keyed: bool) -> Self {
+        Self {
+            name: Arc::from(name),
+            role,
+            keyed,
+            quota: Quota::default(),
+            frames: None,
+        }
+    }
+
     /// The caller when no keys are configured (loopback, or `--insecure`).
     pub fn unauthenticated() -> Self {
-        Self {
-            name: Arc::from("anonymous"),
-            role: Role::Admin,
-            keyed: false,
+        Self::new("anonymous", Role::Admin, false)
+    }
+
+    /// Takes one frame from the key's rate, or the seconds until the next is allowed.
+    pub fn take_frame(&self) -> Result<(), f64> {
+        match &self.frames {
+            Some(bucket) => bucket.take(std::time::Instant::now()),
+            None => Ok(()),
         }
+    }
+
+    /// A limit of 0 in a quota means none.
+    pub fn max_sessions(&self) -> Option<usize> {
+        (self.quota.max_sessions > 0).then_some(self.quota.max_sessions)
+    }
+
+    pub fn llm_question_budget(&self) -> Option<u64> {
+        (self.quota.llm_questions_per_session > 0).then_some(self.quota.llm_questions_per_session)
     }
 
     /// The owner recorded on sessions this caller creates.

@@ -87,14 +87,9 @@ fn describe(access: Access) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::Arc;
 
     fn who(name: &str, role: Role) -> Principal {
-        Principal {
-            name: Arc::from(name),
-            role,
-            keyed: true,
-        }
+        Principal::new(name, role, true)
     }
 
     #[test]

@@ -12,7 +12,6 @@ use base64::Engine;
 use base64::engine::general_purpose::URL_SAFE_NO_PAD;
 use hmac::{Hmac, Mac};
 use sha2::Sha256;
-use std::sync::Arc;
 
 type HmacSha256 = Hmac<Sha256>;
 
@@ -75,11 +74,7 @@ impl Tickets {
         if sid != session_id || now_s * 1000.0 > expires_ms as f64 {
             return None;
         }
-        Some(Principal {
-            name: Arc::from(name),
-            role: Role::parse(role)?,
-            keyed: true,
-        })
+        Some(Principal::new(name, Role::parse(role)?, true))
     }
 }
 
@@ -88,11 +83,7 @@ mod tests {
     use super::*;
 
     fn viewer() -> Principal {
-        Principal {
-            name: Arc::from("dash"),
-            role: Role::Viewer,
-            keyed: true,
-        }
+        Principal::new("dash", Role::Viewer, true)
     }
 
     #[test]

@@ -63,6 +63,9 @@ pub struct LlmTraffic {
     /// Subgraph scores in decisions that were the embedded reasoner's stand-in for an LLM
     /// answer not (or not successfully) back, summed over decisions.
     pub deadline_stand_ins: u64,
+    /// Questions not asked because the session's LLM budget (its key's
+    /// `llm_questions_per_session`) was spent; also counted in `fallbacks`.
+    pub over_budget: u64,
 }
 
 pub struct LlmReasoner {
@@ -73,6 +76,9 @@ pub struct LlmReasoner {
     retry_failed_after: Duration,
     /// Question lifetime for `sync_llm` sessions (their sync timeout); `None`: the pool's.
     lifetime: Option<Duration>,
+    /// Questions this session may hand to the pool (its key's quota); past it the
+    /// embedded reasoner answers. `None`: no limit.
+    budget: Option<u64>,
     state: Mutex<State>,
 }
 
@@ -83,11 +89,18 @@ fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
 impl LlmReasoner {
     /// `sync` sessions give their questions the sync timeout as lifetime, since their
     /// frames wait for the answers anyway.
-    pub fn new(pool: LlmPool, session: &str, fallback: EmbeddedReasoner, sync: bool) -> Self {
+    pub fn new(
+        pool: LlmPool,
+        session: &str,
+        fallback: EmbeddedReasoner,
+        sync: bool,
+        budget: Option<u64>,
+    ) -> Self {
         let retry_failed_after = Duration::from_millis(pool.config().retry_failed_after_ms);
         let lifetime = sync.then(|| Duration::from_millis(pool.config().sync_timeout_ms));
         Self {
             lifetime,
+            budget,
             pool,
             session: session.to_string(),
             fallback,
@@ -158,6 +171,16 @@ impl LlmReasoner {
                 return Step::Failed;
             }
             st.failed.remove(&query);
+        }
+        if let Some(budget) = self.budget
+            && st.traffic.questions >= budget
+        {
+            // The key's LLM budget for this session is spent: the embedded reasoner
+            // answers from now on, and the frames keep being served.
+            st.traffic.fallbacks += 1;
+            st.traffic.over_budget += 1;
+            self.pool.record_fallback(&self.session, "budget");
+            return Step::Failed;
         }
         st.traffic.questions += 1;
         let ticket = self.pool.submit_with_lifetime(

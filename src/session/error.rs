@@ -12,6 +12,9 @@ pub enum SessionError {
     Failed { id: String, reason: String },
     #[error("session limit of {0} reached")]
     TooManySessions(usize),
+    /// The creating key already holds its quota of live sessions.
+    #[error("key {owner:?} already holds its quota of {max} live sessions")]
+    OwnerQuota { owner: String, max: usize },
     #[error("the server is shutting down")]
     Draining,
     #[error("session {0} closed while the request was in flight")]

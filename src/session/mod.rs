@@ -14,5 +14,5 @@ pub use actor::{
 };
 pub use error::SessionError;
 pub use history::{HistoryConfig, HistoryStore, MemoryHistory};
-pub use registry::{Admission, CreateError, FrameError, Registry, SessionHandle};
+pub use registry::{Admission, CreateError, Creator, FrameError, Registry, SessionHandle};
 pub use spec::{CreateSessionRequest, SessionSpec, SpecError};

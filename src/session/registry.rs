@@ -4,6 +4,7 @@
 //! graph snapshots, and the final state and map of recently closed sessions.
 
 mod restore;
+mod seats;
 
 use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix_now_s};
 use super::error::SessionError;
@@ -15,6 +16,7 @@ use crate::llm::LlmReasoner;
 use crate::metrics::{Metrics, OutcomeLabels};
 use crate::storage::{SessionRecord, Storage, StoredFrame};
 use dashmap::DashMap;
+use seats::{Seat, SeatLimits, Seats};
 use sgnav_client::wire::{Decision, DecisionPage, SceneGraph};
 use sgnav_core::navigation::{MapImage, Navigator};
 use sgnav_core::perception::{self, Limits, PerceptionError, RawFrame};
@@ -84,6 +86,17 @@ pub enum FrameError {
     SeqOutOfRange(u64),
 }
 
+/// Who creates a session, and their key's limits (all `None` with authentication off).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Creator<'a> {
+    /// The creating key's name, recorded as the session's owner.
+    pub owner: Option<&'a str>,
+    /// Live sessions the key may hold at once.
+    pub max_sessions: Option<usize>,
+    /// LLM questions the session may ask; past it the embedded reasoner answers.
+    pub llm_question_budget: Option<u64>,
+}
+
 /// Why a session was not created.
 #[derive(Debug, thiserror::Error)]
 pub enum CreateError {
@@ -93,6 +106,15 @@ pub enum CreateError {
     Session(#[from] SessionError),
     #[error("{0}")]
     Internal(String),
+}
+
+/// What a session starts with besides its spec.
+struct Started<'a> {
+    created_at_s: f64,
+    owner: Option<&'a str>,
+    llm_question_budget: Option<u64>,
+    /// Its place among the live sessions, given back when the actor ends.
+    seat: Seat,
 }
 
 pub struct Registry {
@@ -118,6 +140,8 @@ pub struct Registry {
     /// Held while a session is restored from the store, so two first requests for it
     /// restore it once.
     restoring: tokio::sync::Mutex<()>,
+    /// Places held by live sessions, in all and per owner (exact limits).
+    seats: Arc<Seats>,
 }
 
 impl Registry {
@@ -142,6 +166,7 @@ impl Registry {
             history,
             storage,
             restoring: tokio::sync::Mutex::new(()),
+            seats: Arc::new(Seats::default()),
             sessions: DashMap::new(),
             reasoner,
             embedded,
@@ -210,19 +235,25 @@ impl Registry {
         self.sessions.is_empty()
     }
 
-    /// Opens a session owned by `owner` (the creating key's name; `None` with
-    /// authentication off); with a store, its row is durable before this returns.
+    /// Opens a session for `creator` (its owner and its key's limits); with a store, its
+    /// row is durable before this returns. The session's place is taken first, so the
+    /// server's and the key's session limits are exact under concurrent creates.
     pub async fn create(
         self: &Arc<Self>,
         req: &CreateSessionRequest,
-        owner: Option<&str>,
+        creator: Creator<'_>,
     ) -> Result<SessionInfo, CreateError> {
         if self.is_draining() {
             return Err(SessionError::Draining.into());
         }
-        if self.sessions.len() >= self.cfg.session.max_sessions {
-            return Err(SessionError::TooManySessions(self.cfg.session.max_sessions).into());
-        }
+        let owner = creator.owner;
+        let seat = self.seats.take(
+            owner,
+            SeatLimits {
+                all: Some(self.cfg.session.max_sessions),
+                owner: creator.max_sessions,
+            },
+        )?;
         let spec = Arc::new(SessionSpec::resolve(req, &self.cfg)?);
         let id: Arc<str> = Arc::from(uuid::Uuid::new_v4().simple().to_string());
         let created_at_s = unix_now_s();
@@ -235,25 +266,41 @@ impl Registry {
                     request_json,
                     created_at_s,
                     owner: owner.map(str::to_string),
+                    llm_question_budget: creator.llm_question_budget,
                 })
                 .await
                 .map_err(|e| SessionError::Storage(e.to_string()))?;
         }
-        let info = self.spawn(id, spec, created_at_s, owner, Vec::new())?;
+        let info = self.spawn(
+            id,
+            spec,
+            Started {
+                created_at_s,
+                owner,
+                llm_question_budget: creator.llm_question_budget,
+                seat,
+            },
+            Vec::new(),
+        )?;
         self.metrics.sessions_created.inc();
         tracing::info!(session_id = %info.session_id, goal = %info.goal, "session created");
         Ok(info)
     }
 
     /// Starts the actor of a session (new, or restored with the frames to replay).
-    pub(super) fn spawn(
+    fn spawn(
         self: &Arc<Self>,
         id: Arc<str>,
         spec: Arc<SessionSpec>,
-        created_at_s: f64,
-        owner: Option<&str>,
+        started: Started<'_>,
         restore: Vec<StoredFrame>,
     ) -> Result<SessionInfo, CreateError> {
+        let Started {
+            created_at_s,
+            owner,
+            llm_question_budget,
+            seat,
+        } = started;
         let params = spec.nav_params(&self.cfg);
         let info = SessionInfo {
             session_id: id.to_string(),
@@ -288,6 +335,7 @@ impl Registry {
                     &id,
                     self.embedded.clone(),
                     spec.options.sync_llm,
+                    llm_question_budget,
                 )))
             }
             (sgnav_core::navigation::Reasoner::Llm, None) => {
@@ -343,6 +391,8 @@ impl Registry {
         let shutdown = self.shutdown.clone();
         let metrics = self.metrics.clone();
         self.tasks.spawn(async move {
+            // The session's place is held until its actor ends.
+            let _seat = seat;
             let reason = actor.run(rx, cancel, shutdown).await;
             if let Some(registry) = registry.upgrade() {
                 registry.sessions.remove(&id);
@@ -380,6 +430,11 @@ impl Registry {
             return Ok(stored.owner);
         }
         Err(SessionError::NotFound(id.to_string()))
+    }
+
+    /// Sessions holding a place: live ones and those being created.
+    pub fn seats_taken(&self) -> usize {
+        self.seats.all()
     }
 
     pub fn get(&self, id: &str) -> Result<SessionHandle, SessionError> {

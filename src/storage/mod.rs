@@ -312,8 +312,8 @@ impl Storage {
     /// The session's row, if the store has it.
     pub async fn session(&self, id: &str) -> Result<Option<StoredSession>, StorageError> {
         let row = sqlx::query(
-            "SELECT id, request, created_at_s, closed_at_s, close_reason, final_info, owner \
-             FROM sessions WHERE id = $1",
+            "SELECT id, request, created_at_s, closed_at_s, close_reason, final_info, owner, \
+             llm_question_budget FROM sessions WHERE id = $1",
         )
         .bind(id)
         .fetch_optional(&self.inner.pool)

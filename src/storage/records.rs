@@ -26,6 +26,8 @@ pub struct SessionRecord {
     pub created_at_s: f64,
     /// The name of the key that created it (`None`: authentication was off).
     pub owner: Option<String>,
+    /// LLM questions the session may ask (its key's quota when it was created).
+    pub llm_question_budget: Option<u64>,
 }
 
 /// One acknowledged frame and its decision, compressed.
@@ -79,6 +81,7 @@ pub struct StoredSession {
     pub close_reason: Option<String>,
     pub final_info: Option<SessionInfo>,
     pub owner: Option<String>,
+    pub llm_question_budget: Option<u64>,
 }
 
 /// A frame's row as read back, still compressed (decoded on use).
@@ -152,6 +155,9 @@ pub(super) fn session_from_row(r: &AnyRow) -> Result<StoredSession, StorageError
         close_reason: r.try_get("close_reason")?,
         final_info,
         owner: r.try_get("owner")?,
+        llm_question_budget: r
+            .try_get::<Option<i64>, _>("llm_question_budget")?
+            .map(|n| u64::try_from(n).unwrap_or(0)),
     })
 }
 

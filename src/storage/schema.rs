@@ -40,8 +40,11 @@ const MIGRATIONS: &[Migration] = &[
     },
     Migration {
         version: 2,
-        description: "the API key that owns each session",
-        statements: &["ALTER TABLE sessions ADD COLUMN owner TEXT"],
+        description: "the API key that owns each session, and its LLM question budget",
+        statements: &[
+            "ALTER TABLE sessions ADD COLUMN owner TEXT",
+            "ALTER TABLE sessions ADD COLUMN llm_question_budget BIGINT",
+        ],
     },
 ];
 

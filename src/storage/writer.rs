@@ -103,13 +103,17 @@ async fn commit(pool: &AnyPool, backend: Backend, batch: &[Write]) -> Result<(),
         match &w.op {
             Op::CreateSession(s) => {
                 sqlx::query(
-                    "INSERT INTO sessions (id, request, created_at_s, owner) \
-                     VALUES ($1, $2, $3, $4) ON CONFLICT (id) DO NOTHING",
+                    "INSERT INTO sessions (id, request, created_at_s, owner, llm_question_budget) \
+                     VALUES ($1, $2, $3, $4, $5) ON CONFLICT (id) DO NOTHING",
                 )
                 .bind(&s.id)
                 .bind(&s.request_json)
                 .bind(s.created_at_s)
                 .bind(&s.owner)
+                .bind(
+                    s.llm_question_budget
+                        .map(|n| i64::try_from(n).unwrap_or(i64::MAX)),
+                )
                 .execute(&mut *tx)
                 .await?;
             }

@@ -10,6 +10,7 @@ pub mod world;
 
 use base64::Engine;
 use serde_json::{Value, json};
+use sgnav::api::pb;
 use sgnav::config::Config;
 use sgnav_core::geom::Intrinsics;
 use std::future::Future;
@@ -18,7 +19,6 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
-use sgnav::api::pb;
 use world::{Robot, Room, View};
 
 pub struct TestServer {
@@ -370,5 +370,45 @@ pub fn grpc_frame(seq: u64, robot: &Robot, room: &Room, k: &Intrinsics) -> pb::F
         }),
         rgb: None,
         detections,
+    }
+}
+
+/// A configured API key: `key`'s hash under `name` with `role`, no quota of its own.
+pub fn key_config(name: &str, role: sgnav::auth::Role, key: &str) -> sgnav::auth::KeyConfig {
+    sgnav::auth::KeyConfig {
+        name: name.to_string(),
+        role,
+        hash: sgnav::auth::KeyHash::of(key).to_config(),
+        quota: None,
+    }
+}
+
+/// `CreateSession` for `goal` on the test camera, policy fbe.
+pub fn grpc_create_request(goal: &str) -> pb::CreateSessionRequest {
+    pb::CreateSessionRequest {
+        goal: goal.to_string(),
+        camera: Some(pb::Camera {
+            width: W,
+            height: H,
+            hfov_deg: Some(79.0),
+            ..Default::default()
+        }),
+        agent: None,
+        options: Some(pb::SessionOptions {
+            policy: Some("fbe".to_string()),
+            ..Default::default()
+        }),
+    }
+}
+
+/// The LLM pool's one endpoint: the schema stub at `base_url` (see [`llm_stub`]).
+pub fn stub_endpoint(base_url: String) -> sgnav::llm::EndpointConfig {
+    sgnav::llm::EndpointConfig {
+        name: Some("stub".into()),
+        base_url,
+        model: "stub".into(),
+        api_key: None,
+        dialect: sgnav::llm::Dialect::JsonObject,
+        max_concurrent: 2,
     }
 }

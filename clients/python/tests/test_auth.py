@@ -9,18 +9,21 @@ from typing import Any
 import pytest
 
 from _support import CAMERA, LOOK_X, Server, flat_depth
-from sgnav_client import Client, ForbiddenError, RetryPolicy, UnauthenticatedError
+from sgnav_client import Client, ForbiddenError, QuotaExceededError, RetryPolicy, UnauthenticatedError
 
 TRANSPORTS = ["http", "grpc"]
 NO_RETRY = RetryPolicy(max_attempts=1)
 KEYS = {"r1": ("robot", "sgk_python_r1"), "r2": ("robot", "sgk_python_r2"), "dash": ("viewer", "sgk_python_dash")}
+# r2 may hold one live session at a time.
+QUOTAS = {"r2": "{max_sessions = 1}"}
 
 
 def _keys_setting() -> str:
-    entries = [
-        f'{{name="{name}", role="{role}", hash="sha256:{hashlib.sha256(key.encode()).hexdigest()}"}}'
-        for name, (role, key) in KEYS.items()
-    ]
+    entries = []
+    for name, (role, key) in KEYS.items():
+        digest = hashlib.sha256(key.encode()).hexdigest()
+        quota = f", quota={QUOTAS[name]}" if name in QUOTAS else ""
+        entries.append(f'{{name="{name}", role="{role}", hash="sha256:{digest}"{quota}}}')
     return "[" + ", ".join(entries) + "]"
 
 
@@ -54,3 +57,6 @@ def test_keys_roles_and_owners(keyed: Server, transport: str) -> None:
             with pytest.raises(ForbiddenError) as denied:
                 viewer.session("a sofa", CAMERA)
             assert denied.value.status == 403
+            with pytest.raises(QuotaExceededError) as over:
+                Client(keyed.url, KEYS["r2"][1], transport=transport, retry=NO_RETRY).session("a sofa", CAMERA)
+            assert over.value.status == 429 and over.value.retry_after_s == 1.0

@@ -1,7 +1,7 @@
 //! The registry's side of durable sessions: restoring a session this process does not
 //! have from the store, and paging a closed session's decisions from it.
 
-use super::{Registry, SessionError};
+use super::{Registry, SeatLimits, SessionError, Started};
 use crate::session::spec::{CreateSessionRequest, SessionSpec};
 use sgnav_client::wire::DecisionPage;
 use std::sync::Arc;
@@ -45,11 +45,19 @@ impl Registry {
                         ))
                     })?;
                     let frames = storage.all_frames(id).await.map_err(storage_err)?;
+                    // Counted, never refused: the session was acknowledged before.
+                    let seat = self
+                        .seats
+                        .take(stored.owner.as_deref(), SeatLimits::default())?;
                     self.spawn(
                         Arc::from(id),
                         Arc::new(spec),
-                        stored.created_at_s,
-                        stored.owner.as_deref(),
+                        Started {
+                            created_at_s: stored.created_at_s,
+                            owner: stored.owner.as_deref(),
+                            llm_question_budget: stored.llm_question_budget,
+                            seat,
+                        },
                         frames,
                     )
                     .map_err(|e| SessionError::Storage(format!("restoring {id}: {e}")))?;

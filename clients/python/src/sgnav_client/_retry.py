@@ -6,6 +6,9 @@ What is retried, and why it is safe:
   the server refused before doing any work. The wait is the server's ``Retry-After``
   (``default_retry_after_s`` when none came, as for in-band gRPC problems), capped at
   ``max_retry_after_s``.
+* ``quota-exceeded`` (HTTP 429): the key is over its session or frame-rate quota; retried
+  the same way when the server's ``Retry-After`` is within ``max_retry_after_s``, raised at
+  once when it is longer (waiting out a long quota is the caller's decision).
 * ``storage-unavailable`` (HTTP 503): the server's store did not take the record, so
   nothing was acknowledged and the same request is repeated, with the same wait.
 * :class:`~sgnav_client.errors.SgnavConnectionError` with ``retryable`` set, for
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from .errors import (
+    QuotaExceededError,
     SessionBusyError,
     SgnavConnectionError,
     SgnavError,
@@ -85,10 +89,12 @@ def run(
     while True:
         try:
             return call()
-        except (SessionBusyError, TooManySessionsError, StorageUnavailableError) as e:
+        except (SessionBusyError, TooManySessionsError, QuotaExceededError, StorageUnavailableError) as e:
             if attempt >= policy.max_attempts:
                 raise
             given = e.retry_after_s if e.retry_after_s is not None else policy.default_retry_after_s
+            if isinstance(e, QuotaExceededError) and given > policy.max_retry_after_s:
+                raise
             delay_s = min(max(given, 0.0), policy.max_retry_after_s)
             reason = e.slug
             error: SgnavError = e

@@ -146,6 +146,14 @@ class TooManySessionsError(ProblemError):
     slug = "too-many-sessions"
 
 
+class QuotaExceededError(ProblemError):
+    """429 ``quota-exceeded``: the key holds its quota of live sessions, or is over its
+    frame rate; ``retry_after_s`` says when the next request fits. Other keys are not
+    affected."""
+
+    slug = "quota-exceeded"
+
+
 class SessionFailedError(ProblemError):
     """500 ``session-failed``: the session's actor crashed; open a new session."""
 
@@ -186,6 +194,7 @@ _BY_SLUG: dict[str, type[ProblemError]] = {
         UnsupportedOptionError,
         SessionBusyError,
         TooManySessionsError,
+        QuotaExceededError,
         SessionFailedError,
         InternalServerError,
         DrainingError,
@@ -208,6 +217,7 @@ SLUG_STATUS: dict[str, tuple[int, str]] = {
     "unsupported-option": (422, "Unsupported option"),
     "session-busy": (429, "Session busy"),
     "too-many-sessions": (429, "Too many sessions"),
+    "quota-exceeded": (429, "Quota exceeded"),
     "session-failed": (500, "Session failed"),
     "internal": (500, "Internal error"),
     "draining": (503, "Server draining"),
