@@ -42,6 +42,9 @@ pub struct ServerConfig {
     pub max_body_bytes: usize,
     /// How long in-flight requests may take to finish after SIGTERM.
     pub shutdown_grace_s: f64,
+    /// Optional TLS on the same port: `[server.tls] cert_file`, `key_file`, and for client
+    /// certificates `client_ca_file` with `client_auth = "optional" | "required"`.
+    pub tls: crate::api::tls::TlsConfig,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -143,6 +146,7 @@ impl Default for ServerConfig {
             listen: "127.0.0.1:8080".to_string(),
             max_body_bytes: 16 * 1024 * 1024,
             shutdown_grace_s: 10.0,
+            tls: crate::api::tls::TlsConfig::default(),
         }
     }
 }
@@ -323,6 +327,7 @@ impl Config {
         if self.map.pixel_stride == 0 || self.map.pixel_stride > 16 {
             bad.push("map.pixel_stride must be within 1..=16".to_string());
         }
+        bad.extend(self.server.tls.problems());
         if let Err(e) = self.storage.validate() {
             bad.push(e);
         }

@@ -12,6 +12,7 @@ pub(crate) mod grpc_convert;
 pub mod http;
 pub mod json;
 mod sse;
+pub mod tls;
 
 /// The gRPC contract `sgnav.v1`, generated in `sgnav-client`.
 pub use sgnav_client::pb;
@@ -24,6 +25,7 @@ use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::middleware::Next;
 use axum::response::Response;
 use error::RejectedSlug;
+use futures::future::Either;
 use pb::navigator_server::NavigatorServer;
 use std::future::Future;
 use std::net::SocketAddr;
@@ -108,12 +110,15 @@ pub async fn bind(cfg: &Config) -> anyhow::Result<(TcpListener, SocketAddr)> {
 }
 
 /// Serves until `shutdown` resolves, then drains: new frames get 503, streams end,
-/// in-flight requests finish (up to `server.shutdown_grace_s`), and actors stop.
+/// in-flight requests finish (up to `server.shutdown_grace_s`), and actors stop. With
+/// `server.tls` set, connections are TLS-terminated first (see [`tls::TlsListener`]).
 pub async fn serve(
     cfg: Arc<Config>,
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
+    let tls = cfg.server.tls.server_config()?;
+    cfg.server.tls.log_mode();
     let metrics = Arc::new(Metrics::new());
     let storage = crate::storage::Storage::open(&cfg.storage, metrics.storage.clone()).await?;
     if storage.is_none() {
@@ -144,8 +149,22 @@ pub async fn serve(
         }
     };
     let grace = Duration::from_secs_f64(cfg.server.shutdown_grace_s);
-    let server = axum::serve(listener, router).with_graceful_shutdown(drain);
-    let server = server.into_future();
+    let server = match tls {
+        None => Either::Left(
+            axum::serve(listener, router)
+                .with_graceful_shutdown(drain)
+                .into_future(),
+        ),
+        Some(tls) => {
+            let timeout = Duration::from_secs_f64(cfg.server.tls.handshake_timeout_s);
+            let listener = tls::TlsListener::new(listener, tls, timeout)?;
+            Either::Right(
+                axum::serve(listener, router)
+                    .with_graceful_shutdown(drain)
+                    .into_future(),
+            )
+        }
+    };
     tokio::pin!(server);
     tokio::select! {
         res = &mut server => res?,
