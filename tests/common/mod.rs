@@ -22,7 +22,11 @@ use world::{Robot, Room, View};
 
 pub struct TestServer {
     pub addr: SocketAddr,
+    /// `https://…` when `server.tls` is configured, else `http://…`.
     pub base: String,
+    /// What [`TestServer::get_json`] and [`TestServer::get_text`] send with (see
+    /// [`TestServer::with_client`]).
+    client: reqwest::Client,
     stop: Option<oneshot::Sender<()>>,
     handle: Option<JoinHandle<anyhow::Result<()>>>,
 }
@@ -37,6 +41,11 @@ impl TestServer {
         cfg.storage.url = "none".to_string();
         tweak(&mut cfg);
         cfg.validate().expect("test config is valid");
+        let scheme = if cfg.server.tls.enabled() {
+            "https"
+        } else {
+            "http"
+        };
         let cfg = Arc::new(cfg);
         let (listener, addr) = sgnav::api::bind(&cfg).await.expect("bind");
         let (tx, rx) = oneshot::channel::<()>();
@@ -45,10 +54,19 @@ impl TestServer {
         }));
         Self {
             addr,
-            base: format!("http://{addr}"),
+            base: format!("{scheme}://{addr}"),
+            client: reqwest::Client::new(),
             stop: Some(tx),
             handle: Some(handle),
         }
+    }
+
+    /// Makes the helpers that read the server ([`TestServer::get_json`],
+    /// [`TestServer::get_text`], and so the metrics helpers) send with `client`, e.g. one
+    /// that trusts a TLS test CA.
+    pub fn with_client(mut self, client: reqwest::Client) -> Self {
+        self.client = client;
+        self
     }
 
     pub fn url(&self, path: &str) -> String {
@@ -57,7 +75,9 @@ impl TestServer {
 
     /// `GET path` decoded as JSON, whatever the status.
     pub async fn get_json(&self, path: &str) -> Value {
-        reqwest::get(self.url(path))
+        self.client
+            .get(self.url(path))
+            .send()
             .await
             .unwrap_or_else(|e| panic!("GET {path}: {e}"))
             .json()
@@ -67,7 +87,9 @@ impl TestServer {
 
     /// `GET path` as text, whatever the status.
     pub async fn get_text(&self, path: &str) -> String {
-        reqwest::get(self.url(path))
+        self.client
+            .get(self.url(path))
+            .send()
             .await
             .unwrap_or_else(|e| panic!("GET {path}: {e}"))
             .text()
