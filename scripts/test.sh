@@ -45,6 +45,10 @@ bash scripts/test_python.sh
 # server (every phase, stateful runs through the spec's links; a fixed, printed seed).
 bash scripts/test_api_fuzz.sh
 
+# Fault-injection hooks are compiled only into test builds: the release binary is
+# checked to hold none of them.
+bash scripts/check_release_build.sh
+
 # The storage tests' PostgreSQL (tests/storage.rs): Debian's package, a throwaway cluster
 # on a free loopback port, stopped on exit. SGNAV_REQUIRE_POSTGRES makes those tests fail
 # instead of skipping if it is missing.

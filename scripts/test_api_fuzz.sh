@@ -22,7 +22,7 @@ SEED=${SGNAV_FUZZ_SEED:-1414}
 EXAMPLES=${SGNAV_FUZZ_EXAMPLES:-100}
 PHASES=examples,coverage,fuzzing,stateful
 
-cargo build --locked --bin sgnav
+cargo build --locked --features fault-injection --bin sgnav
 
 work=$(mktemp -d)
 server_pid=""

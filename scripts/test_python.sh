@@ -19,7 +19,7 @@ bash scripts/install_pins.sh "${PINS[@]}"
 # The working tree's client, every run (dependencies are the pins above).
 python3 -m pip install --disable-pip-version-check --quiet --no-deps --force-reinstall ./clients/python
 
-cargo build --locked --bin sgnav
+cargo build --locked --features fault-injection --bin sgnav
 
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT

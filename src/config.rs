@@ -62,7 +62,9 @@ pub struct SessionConfig {
     /// Seconds a client is told to wait in `Retry-After` when a mailbox is full.
     pub retry_after_s: u32,
     /// Fault injection for tests only: a frame carrying a detection labelled
-    /// `__sgnav_fault_injection_panic__` makes its actor panic. Off by default.
+    /// `__sgnav_fault_injection_panic__` (or `..._stall__`) makes its actor panic (or
+    /// stall). Off by default, and refused unless the build has the `fault-injection`
+    /// feature, which only the test command enables.
     pub fault_injection: bool,
 }
 
@@ -364,6 +366,13 @@ impl Config {
         }
         if self.session.mailbox_capacity == 0 {
             bad.push("session.mailbox_capacity must be at least 1".to_string());
+        }
+        if self.session.fault_injection && !cfg!(feature = "fault-injection") {
+            bad.push(
+                "session.fault_injection needs a build with `--features fault-injection` \
+                 (test builds only; a release build has no fault-injection code)"
+                    .to_string(),
+            );
         }
         if self.session.max_sessions == 0 {
             bad.push("session.max_sessions must be at least 1".to_string());

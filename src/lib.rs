@@ -16,6 +16,7 @@ pub mod bench_storage;
 pub mod config;
 pub mod contract;
 pub mod fuzzing;
+pub mod incident;
 pub mod llm;
 pub mod metrics;
 pub mod session;

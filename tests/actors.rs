@@ -176,22 +176,24 @@ async fn a_panicking_session_fails_alone() {
     assert_eq!(resp.status(), 500);
     let p: Value = resp.json().await.expect("problem");
     assert_eq!(p["type"], "urn:sgnav:problem:session-failed");
-    assert!(
-        p["detail"]
-            .as_str()
-            .unwrap_or("")
-            .contains("fault injection"),
-        "{p}"
-    );
+    // The panic's text stays in the log; the client gets an incident id.
+    let detail = p["detail"].as_str().unwrap_or("");
+    assert!(!detail.contains("fault injection"), "{p}");
+    let incident = detail
+        .split("(incident ")
+        .nth(1)
+        .and_then(|rest| rest.split(')').next())
+        .unwrap_or_else(|| panic!("an incident id in {p}"));
+    assert_eq!(incident.len(), 16, "{p}");
 
-    // The failed session says so and refuses further frames; the other one carries on.
+    // The failed session says so, with the same incident, and refuses further frames; the
+    // other one carries on.
     let info: Value = server.get_json(&format!("/v1/sessions/{bad}")).await;
     assert_eq!(info["state"], "failed");
+    let error = info["error"].as_str().unwrap_or("");
     assert!(
-        info["error"]
-            .as_str()
-            .unwrap_or("")
-            .contains("fault injection")
+        error.contains(incident) && !error.contains("fault injection"),
+        "{info}"
     );
     assert_eq!(post(&client, &server, &bad, &frame(2)).await.status(), 500);
     for seq in 2..6 {

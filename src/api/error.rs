@@ -236,12 +236,22 @@ impl ApiError {
         match e {
             CreateError::Spec(s) => Self::from(s),
             CreateError::Session(s) => Self::from_session(s, retry_after_s),
-            CreateError::Internal(s) => Self::Internal(s),
+            CreateError::Internal(s) => Self::internal(s),
         }
     }
 }
 
 impl ApiError {
+    /// An internal error as clients see it: a generic detail with an incident id; the
+    /// full `error` is logged under the same id.
+    pub fn internal(error: impl std::fmt::Display) -> Self {
+        let incident = crate::incident::new_id();
+        tracing::error!(%incident, error = %error, "internal error answered 500");
+        Self::Internal(format!(
+            "internal error (incident {incident}); the service's log has the details"
+        ))
+    }
+
     /// A frame over its key's rate: `wait_s` until the next one is allowed.
     pub fn frame_rate(who: &crate::auth::Principal, wait_s: f64) -> Self {
         Self::QuotaExceeded {

@@ -32,7 +32,7 @@ pub async fn events_ticket(
         .auth
         .tickets
         .issue(&who, &id, crate::session::unix_now_s())
-        .ok_or_else(|| ApiError::Internal("cannot sign a ticket".to_string()))?;
+        .ok_or_else(|| ApiError::internal("cannot sign an event-stream ticket"))?;
     Ok(axum::Json(serde_json::json!({
         "ticket": ticket,
         "expires_at_s": expires_at_s,

@@ -1,6 +1,8 @@
 //! One tokio task per session, owning all of that session's state; reached only through
 //! its bounded mailbox, so no lock guards the map or the planner.
 
+#[cfg(feature = "fault-injection")]
+pub mod fault;
 mod replay;
 
 use super::error::SessionError;
@@ -16,14 +18,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_util::sync::CancellationToken;
-
-/// Label that makes an actor panic when `session.fault_injection` is on: the only way
-/// tests can prove a panicking session leaves the others alone.
-pub const FAULT_INJECTION_PANIC_LABEL: &str = "__sgnav_fault_injection_panic__";
-/// Label that makes an actor hold its frame for [`FAULT_INJECTION_STALL_MS`] when
-/// `session.fault_injection` is on, so tests can fill a mailbox or race a shutdown.
-pub const FAULT_INJECTION_STALL_LABEL: &str = "__sgnav_fault_injection_stall__";
-pub const FAULT_INJECTION_STALL_MS: u64 = 400;
 
 pub(crate) enum Command {
     Frame {
@@ -69,6 +63,7 @@ pub(crate) struct Actor {
     pub info: watch::Sender<SessionInfo>,
     pub events: broadcast::Sender<SessionEvent>,
     pub idle_timeout: Duration,
+    #[cfg(feature = "fault-injection")]
     pub fault_injection: bool,
     pub last: Option<(u64, Arc<Decision>)>,
     pub failed: Option<String>,
@@ -264,13 +259,19 @@ impl Actor {
         }
     }
 
-    /// Marks the session failed after a panic in its navigator.
+    /// Marks the session failed after a panic in its navigator. The panic's text goes to
+    /// the log only, under an incident id; clients (the error, the session's `error`
+    /// field) get that id and nothing of the internals.
     fn fail(&mut self, seq: u64, payload: &(dyn std::any::Any + Send)) -> SessionError {
-        let reason = format!(
-            "internal error while processing seq {seq}: {}",
-            panic_message(payload)
+        let incident = crate::incident::new_id();
+        let reason = format!("internal error while processing seq {seq} (incident {incident})");
+        tracing::error!(
+            session_id = %self.id,
+            %incident,
+            seq,
+            panic = %panic_message(payload),
+            "session actor panicked"
         );
-        tracing::error!(session_id = %self.id, %reason, "session actor panicked");
         self.metrics.actor_panics.inc();
         self.metrics
             .frames
@@ -432,26 +433,13 @@ impl Actor {
         shutdown: &CancellationToken,
     ) -> Result<(Decision, AgentPlace), SessionError> {
         let started = Instant::now();
-        let inject = self.fault_injection
-            && frame
-                .detections
-                .iter()
-                .any(|d| d.label == FAULT_INJECTION_PANIC_LABEL);
-        if self.fault_injection
-            && frame
-                .detections
-                .iter()
-                .any(|d| d.label == FAULT_INJECTION_STALL_LABEL)
-        {
-            std::thread::sleep(Duration::from_millis(FAULT_INJECTION_STALL_MS));
-        }
+        #[cfg(feature = "fault-injection")]
+        let inject = self.fault_injection && fault::apply(frame);
         let nav = &mut self.nav;
         let ingested = catch_unwind(AssertUnwindSafe(|| {
+            #[cfg(feature = "fault-injection")]
             if inject {
-                // The fault-injection hook (off unless `session.fault_injection`): the only
-                // way tests can prove a panicking session leaves the others alone.
-                #[allow(clippy::panic)]
-                std::panic::panic_any("fault injection: actor panic requested by the frame");
+                fault::panic_now();
             }
             nav.ingest(frame)
         }));

@@ -7,11 +7,12 @@ pub mod history;
 mod registry;
 pub mod spec;
 
-pub use actor::unix_now_s;
-pub use actor::{
+#[cfg(feature = "fault-injection")]
+pub use actor::fault::{
     FAULT_INJECTION_PANIC_LABEL, FAULT_INJECTION_STALL_LABEL, FAULT_INJECTION_STALL_MS,
-    ReasoningStats, SessionEvent, SessionInfo, SessionState,
 };
+pub use actor::unix_now_s;
+pub use actor::{ReasoningStats, SessionEvent, SessionInfo, SessionState};
 pub use error::SessionError;
 pub use history::{HistoryConfig, HistoryStore, MemoryHistory};
 pub use registry::{Admission, CreateError, Creator, FrameError, Registry, SessionHandle};

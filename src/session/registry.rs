@@ -361,6 +361,7 @@ impl Registry {
             info: info_tx,
             events: events.clone(),
             idle_timeout: Duration::from_secs_f64(self.cfg.session.idle_timeout_s),
+            #[cfg(feature = "fault-injection")]
             fault_injection: self.cfg.session.fault_injection,
             last: None,
             failed: None,

@@ -4,6 +4,7 @@ too-many-sessions with retries: test_retries.py)."""
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import grpc
@@ -138,6 +139,13 @@ def test_session_failed_when_the_actor_crashes_and_others_carry_on(server: Serve
         with pytest.raises(SessionFailedError) as info:
             bad.step(flat_depth(), LOOK_X, [det(PANIC_LABEL)])
         assert info.value.status == 500
+        # The panic's text is in the server's log under an incident id; the client gets the id.
+        detail = info.value.problem.detail
+        assert "fault injection" not in detail
+        found = re.search(r"incident ([0-9a-f]{16})", detail)
+        assert found, detail
+        log = server.log()
+        assert found.group(1) in log and "fault injection" in log
         with pytest.raises(SessionFailedError):
             bad.step(flat_depth(), LOOK_X)  # failed for good: open a new session
         assert isinstance(good.step(flat_depth(), LOOK_X, [det()]), Decision)
