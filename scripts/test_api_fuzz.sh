@@ -53,6 +53,7 @@ hash=$(sed -n 's/^hash = "\(.*\)"$/\1/p' "$work/key.txt")
 : >"$work/server.log"
 env -u RUST_LOG SGNAV__SERVER__LISTEN=127.0.0.1:0 SGNAV__LOG__FORMAT=json SGNAV__LOG__FILTER=info \
   SGNAV__AUTH__KEYS="[{name=\"api-fuzz\", role=\"admin\", hash=\"$hash\"}]" \
+  SGNAV__STORAGE__URL="sqlite://$work/sgnav.db" \
   target/debug/sgnav serve >"$work/server.log" 2>&1 &
 server_pid=$!
 url=""
