@@ -172,7 +172,7 @@ impl Navigator for NavigatorService {
         let reject = |e| self.reject(ApiError::from_session(e, self.retry_after_s()));
         let graph = match req.version {
             Some(v) => conv::graph(&*self.registry.graph_at(&req.session_id, v).map_err(reject)?),
-            None => conv::graph(&self.registry.graph(&req.session_id).await.map_err(reject)?),
+            None => conv::graph(&*self.registry.graph(&req.session_id).map_err(reject)?),
         };
         Ok(Response::new(graph))
     }

@@ -248,8 +248,8 @@ async fn get_graph(
             Ok(axum::Json(graph.as_ref()).into_response())
         }
         None => {
-            let graph = st.registry.graph(&id).await.map_err(reject)?;
-            Ok(axum::Json(graph).into_response())
+            let graph = st.registry.graph(&id).map_err(reject)?;
+            Ok(axum::Json(graph.as_ref()).into_response())
         }
     }
 }

@@ -1,15 +1,17 @@
-//! One tokio task per session, owning all of that session's state; reached only through
-//! its bounded mailbox, so no lock guards the map or the planner.
+//! One tokio task per session, owning all of that session's state; frames reach it only
+//! through its bounded mailbox, so no lock guards the map or the planner. Reads do not go
+//! through the mailbox: the actor publishes snapshots for them ([`super::reads`]).
 
 mod replay;
 
 use super::error::SessionError;
 use super::history::{AgentPlace, HistoryStore};
+use super::reads::{PublishedMap, Reads};
 use super::spec::SessionSpec;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
 use crate::storage::{FrameRecord, Storage, StoredFrame};
 use sgnav_client::wire::{Decision, DecisionRecord, Mode, SceneGraph, SessionOutcome, TargetKind};
-use sgnav_core::navigation::{MapImage, Navigator};
+use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{Frame, Limits};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
@@ -32,12 +34,6 @@ pub(crate) enum Command {
         frame_pb: Option<Vec<u8>>,
         decode_ms: f64,
         reply: oneshot::Sender<Result<Arc<Decision>, SessionError>>,
-    },
-    Map {
-        reply: oneshot::Sender<Result<MapImage, SessionError>>,
-    },
-    Graph {
-        reply: oneshot::Sender<Result<SceneGraph, SessionError>>,
     },
 }
 
@@ -73,6 +69,11 @@ pub(crate) struct Actor {
     pub last: Option<(u64, Arc<Decision>)>,
     pub failed: Option<String>,
     pub graph_version: u64,
+    /// The wire graph last built, at its version: what the history and the readers get
+    /// until the version changes.
+    pub graph: Option<(u64, Arc<SceneGraph>)>,
+    /// The snapshots readers answer from, published after every frame.
+    pub reads: watch::Sender<Reads>,
     /// Where this session's decisions, graph snapshots and final state are kept.
     pub history: Arc<dyn HistoryStore>,
     /// The durable store; `None` with `storage.url = "none"`.
@@ -142,6 +143,7 @@ impl Actor {
         if !self.restore.is_empty() {
             self.replay_restored(&cancel, &shutdown).await;
         }
+        self.publish_reads();
         self.ready.send_replace(true);
         let mut deadline = tokio::time::Instant::now() + self.idle_timeout;
         let reason = loop {
@@ -214,34 +216,79 @@ impl Actor {
                 let result = self
                     .on_frame(*frame, frame_pb, decode_ms, cancel, shutdown)
                     .await;
+                // Before the reply: a client that has its decision reads its graph and map.
+                self.publish_reads();
                 // The client may have gone away; the decision is kept for a replay.
                 let _ = reply.send(result);
             }
-            Command::Map { reply } => {
-                let result = match &self.failed {
-                    Some(reason) => Err(self.failed_error(reason)),
-                    None => Ok(self.nav.map_image()),
-                };
-                let _ = reply.send(result);
+        }
+    }
+
+    /// The wire graph at the navigator's current version: the one built last if the
+    /// version has not changed since, else built now (`None` if building it panicked).
+    fn current_graph(&mut self) -> Option<Arc<SceneGraph>> {
+        let version = self.nav.graph_version();
+        if let Some((v, g)) = &self.graph
+            && *v == version
+        {
+            return Some(g.clone());
+        }
+        let nav = &self.nav;
+        let id = &self.id;
+        match catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id)))) {
+            Ok(g) => {
+                let g = Arc::new(g);
+                self.graph = Some((version, g.clone()));
+                Some(g)
             }
-            Command::Graph { reply } => {
-                let _ = reply.send(Ok(crate::contract::graph(self.nav.graph(&self.id))));
+            Err(payload) => {
+                tracing::warn!(
+                    session_id = %self.id,
+                    panic = %panic_message(payload.as_ref()),
+                    "graph snapshot failed"
+                );
+                None
             }
         }
     }
 
     /// Keeps the graph as it is now in the history, at its version.
     fn snapshot_graph(&mut self) {
-        let nav = &self.nav;
-        let id = &self.id;
-        match catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id)))) {
-            Ok(g) => self.history.record_graph(&self.id, Arc::new(g)),
-            Err(payload) => tracing::warn!(
-                session_id = %self.id,
-                panic = %panic_message(payload.as_ref()),
-                "graph snapshot for the history failed"
-            ),
+        if let Some(g) = self.current_graph() {
+            self.history.record_graph(&self.id, g);
         }
+    }
+
+    /// Publishes the snapshots readers answer from: the graph at its current version and
+    /// a sketch of the map, or, for a failed session, only why it failed (its navigator
+    /// is not asked again; readers keep the graph published last).
+    fn publish_reads(&mut self) {
+        if let Some(reason) = &self.failed {
+            let reason: Arc<str> = Arc::from(reason.as_str());
+            self.reads.send_modify(|r| r.failed = Some(reason));
+            return;
+        }
+        let graph = self.current_graph();
+        let nav = &self.nav;
+        let map = match catch_unwind(AssertUnwindSafe(|| nav.map_sketch())) {
+            Ok(m) => Some(Arc::new(PublishedMap::new(m))),
+            Err(payload) => {
+                tracing::warn!(
+                    session_id = %self.id,
+                    panic = %panic_message(payload.as_ref()),
+                    "map sketch failed"
+                );
+                None
+            }
+        };
+        self.reads.send_modify(|r| {
+            if let Some(g) = graph {
+                r.graph = g;
+            }
+            if let Some(m) = map {
+                r.map = m;
+            }
+        });
     }
 
     /// Keeps the map as it is now in the history, for the timeline's step `step`.

@@ -4,6 +4,7 @@ mod actor;
 mod error;
 mod graph_log;
 pub mod history;
+mod reads;
 mod registry;
 pub mod spec;
 

@@ -1,7 +1,9 @@
 //! The session registry: creates actors, routes requests to them by id, and decodes
 //! frames before they reach an actor so a bad frame never costs a session its turn. It
 //! also answers from the [`HistoryStore`] for what outlives an actor: decision pages,
-//! graph snapshots, and the final state and map of recently closed sessions.
+//! graph snapshots, and the final state and map of recently closed sessions. The live
+//! graph and map come from the snapshots each actor publishes ([`super::reads`]), never
+//! through its mailbox.
 
 mod restore;
 mod seats;
@@ -9,6 +11,7 @@ mod seats;
 use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix_now_s};
 use super::error::SessionError;
 use super::history::{GraphLookupError, HistoryStore, MapSnapshot, MemoryHistory};
+use super::reads::{PublishedMap, Reads};
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
 use crate::config::Config;
 use crate::llm::LlmPool;
@@ -35,6 +38,8 @@ pub struct SessionHandle {
     pub spec: Arc<SessionSpec>,
     tx: mpsc::Sender<Command>,
     info: watch::Receiver<SessionInfo>,
+    /// The graph and map as the actor last published them.
+    reads: watch::Receiver<Reads>,
     events: broadcast::Sender<SessionEvent>,
     cancel: CancellationToken,
     /// False while the actor replays a restored session's stored frames: requests wait
@@ -349,11 +354,18 @@ impl Registry {
             Some(r) => r.clone(),
             None => self.reasoner.clone(),
         };
+        let nav = Navigator::new(params, reasoner)
+            .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?;
+        // What readers see until the actor publishes: the navigator as it starts.
+        let (reads_tx, reads_rx) = watch::channel(Reads {
+            graph: Arc::new(crate::contract::graph(nav.graph(&id))),
+            map: Arc::new(PublishedMap::new(nav.map_sketch())),
+            failed: None,
+        });
         let actor = Actor {
             id: id.clone(),
             spec: spec.clone(),
-            nav: Navigator::new(params, reasoner)
-                .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?,
+            nav,
             llm,
             sync_timeout: Duration::from_millis(self.cfg.llm.sync_timeout_ms),
             decision_deadline: Duration::from_millis(self.cfg.llm.decision_deadline_ms),
@@ -365,6 +377,8 @@ impl Registry {
             last: None,
             failed: None,
             graph_version: 0,
+            graph: None,
+            reads: reads_tx,
             history: self.history.clone(),
             storage: self.storage.clone(),
             pending: None,
@@ -378,6 +392,7 @@ impl Registry {
             spec,
             tx,
             info: info_rx,
+            reads: reads_rx,
             events,
             cancel: cancel.clone(),
             ready: ready_rx,
@@ -642,46 +657,43 @@ impl Registry {
         })
     }
 
-    /// The live map; for a recently closed session, its map when it ended.
+    /// The live map, rendered from the sketch the actor published after its last frame
+    /// (on the blocking pool, once per sketch); `failed` for a failed session; for a
+    /// recently closed session, its map when it ended. Never waits on the actor. A render
+    /// that does not finish (it panicked, or the runtime is shutting down) is `closed`.
     pub async fn map_image(&self, id: &str) -> Result<MapImage, SessionError> {
         let handle = match self.get(id) {
             Ok(h) => h,
             Err(e) => return self.history.closed_map(id).ok_or(e),
         };
-        let (reply, answer) = oneshot::channel();
-        handle
-            .tx
-            .send(Command::Map { reply })
+        let map = {
+            let reads = handle.reads.borrow();
+            if let Some(reason) = &reads.failed {
+                return Err(SessionError::Failed {
+                    id: id.to_string(),
+                    reason: reason.to_string(),
+                });
+            }
+            reads.map.clone()
+        };
+        tokio::task::spawn_blocking(move || map.image())
             .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?;
-        answer
-            .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?
+            .map_err(|_| SessionError::Closed(id.to_string()))
     }
 
-    /// The live graph; for a recently closed session, its last snapshot.
-    pub async fn graph(&self, id: &str) -> Result<SceneGraph, SessionError> {
+    /// The live graph as the actor last published it; for a recently closed session, its
+    /// last snapshot. Never waits on the actor.
+    pub fn graph(&self, id: &str) -> Result<Arc<SceneGraph>, SessionError> {
         let handle = match self.get(id) {
             Ok(h) => h,
             Err(e) => {
                 if self.history.closed_info(id).is_none() {
                     return Err(e);
                 }
-                return self
-                    .history
-                    .graph_at(id, None)
-                    .map(|g| g.as_ref().clone())
-                    .map_err(|_| e);
+                return self.history.graph_at(id, None).map_err(|_| e);
             }
         };
-        let (reply, answer) = oneshot::channel();
-        handle
-            .tx
-            .send(Command::Graph { reply })
-            .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?;
-        answer
-            .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?
+        let graph = handle.reads.borrow().graph.clone();
+        Ok(graph)
     }
 }

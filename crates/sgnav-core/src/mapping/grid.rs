@@ -413,6 +413,28 @@ impl OccupancyGrid {
         self.explored_box
     }
 
+    /// The cell states (`Cell as u8`) of `rect` clipped to the grid, row by row from its
+    /// bottom row (`y0`), `width` bytes a row: one copy per row, so taking a map sketch
+    /// every frame stays cheap.
+    pub fn cell_codes(&self, rect: CellRect) -> (CellRect, Vec<u8>) {
+        let n = self.spec.size_cells;
+        let r = CellRect {
+            x0: rect.x0.min(n),
+            y0: rect.y0.min(n),
+            x1: rect.x1.min(n),
+            y1: rect.y1.min(n),
+        };
+        let mut out = Vec::with_capacity(r.width() * r.height());
+        if !r.is_empty() {
+            for iy in r.y0..r.y1 {
+                if let Some(row) = self.cells.get(iy * n + r.x0..iy * n + r.x1) {
+                    out.extend_from_slice(row);
+                }
+            }
+        }
+        (r, out)
+    }
+
     /// Heap bytes held by the grid's layers.
     pub fn bytes_used(&self) -> usize {
         self.cells.capacity()
@@ -487,6 +509,29 @@ mod tests {
         assert_eq!(g.world_to_cell([1.0 - 20.01, -2.0]), None);
         assert_eq!(g.world_to_cell([f32::NAN, 0.0]), None);
         assert!(g.world_to_cell([1.0 - 19.99, -2.0 + 19.99]).is_some());
+    }
+
+    #[test]
+    fn cell_codes_copy_a_clipped_rectangle_row_by_row() {
+        let mut g = grid();
+        assert!(g.set(10, 10, Cell::Free));
+        assert!(g.set(11, 11, Cell::Obstacle));
+        let rect = CellRect {
+            x0: 10,
+            y0: 10,
+            x1: 12,
+            y1: 12,
+        };
+        let (r, codes) = g.cell_codes(rect);
+        assert_eq!(r, rect);
+        assert_eq!(codes, vec![1, 0, 0, 2]);
+        let (r, codes) = g.cell_codes(CellRect {
+            x0: 799,
+            y0: 799,
+            x1: 900,
+            y1: 900,
+        });
+        assert_eq!((r.width(), r.height(), codes), (1, 1, vec![0]));
     }
 
     #[test]

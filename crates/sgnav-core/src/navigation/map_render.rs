@@ -2,7 +2,7 @@
 //! north (+y) up.
 
 use super::navigator::MapImage;
-use crate::mapping::{Cell, GridSpec, OccupancyGrid};
+use crate::mapping::{Cell, CellRect, GridSpec, OccupancyGrid};
 
 pub struct Overlay<'a> {
     pub trajectory: &'a [[f32; 2]],
@@ -62,54 +62,104 @@ impl Canvas {
     }
 }
 
-pub fn render(grid: Option<&OccupancyGrid>, spec: GridSpec, overlay: &Overlay<'_>) -> MapImage {
-    let n = spec.size_cells;
+/// Everything a map image is drawn from, copied out of the navigator: the explored part
+/// of the grid and the overlay. Taking one is a copy of the explored rows and the overlay
+/// points; [`MapSketch::render`] does the painting and the PNG encode, so whoever holds
+/// a sketch can render it away from the navigator (the session actor publishes one per
+/// frame and readers render it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapSketch {
+    side: usize,
+    origin: [f32; 2],
+    cell_m: f32,
+    /// The explored rectangle `cells` covers (empty before anything is explored).
+    explored: CellRect,
+    /// `Cell as u8` of every cell in `explored`, row by row from its bottom row.
+    cells: Vec<u8>,
+    trajectory: Vec<[f32; 2]>,
+    frontiers: Vec<[f32; 2]>,
+    target: Option<[f32; 2]>,
+    goals: Vec<[f32; 2]>,
+    rejected: Vec<[f32; 2]>,
+}
+
+/// Copies what [`MapSketch::render`] needs out of the grid and the overlay.
+pub fn sketch(grid: Option<&OccupancyGrid>, spec: GridSpec, overlay: &Overlay<'_>) -> MapSketch {
     let (origin, cell_m) = match grid {
         Some(g) => (g.geometry().origin_xy_m, g.cell_m()),
         None => ([0.0, 0.0], spec.cell_m),
     };
-    let mut canvas = Canvas {
-        n,
-        rgb: UNKNOWN.repeat(n * n),
+    let none = CellRect {
+        x0: 0,
+        y0: 0,
+        x1: 0,
+        y1: 0,
+    };
+    let (explored, cells) = match grid.and_then(|g| g.explored_bbox().map(|b| (g, b))) {
+        Some((g, b)) => g.cell_codes(b),
+        None => (none, Vec::new()),
+    };
+    MapSketch {
+        side: spec.size_cells,
         origin,
         cell_m,
-    };
-    if let Some(g) = grid
-        && let Some(b) = g.explored_bbox()
-    {
-        for iy in b.y0..b.y1 {
-            for ix in b.x0..b.x1 {
-                match g.get(ix, iy) {
-                    Some(Cell::Free) => canvas.put(ix, iy, FREE),
-                    Some(Cell::Obstacle) => canvas.put(ix, iy, OBSTACLE),
-                    _ => {}
+        explored,
+        cells,
+        trajectory: overlay.trajectory.to_vec(),
+        frontiers: overlay.frontiers.to_vec(),
+        target: overlay.target,
+        goals: overlay.goals.to_vec(),
+        rejected: overlay.rejected.to_vec(),
+    }
+}
+
+impl MapSketch {
+    /// Paints the map (one pixel per cell, north up, overlay on top) and encodes it as PNG.
+    pub fn render(&self) -> MapImage {
+        let n = self.side;
+        let mut canvas = Canvas {
+            n,
+            rgb: UNKNOWN.repeat(n * n),
+            origin: self.origin,
+            cell_m: self.cell_m,
+        };
+        let b = self.explored;
+        let w = b.width();
+        if w > 0 {
+            for (row, iy) in self.cells.chunks_exact(w).zip(b.y0..b.y1) {
+                for (&code, ix) in row.iter().zip(b.x0..b.x1) {
+                    if code == Cell::Free as u8 {
+                        canvas.put(ix, iy, FREE);
+                    } else if code == Cell::Obstacle as u8 {
+                        canvas.put(ix, iy, OBSTACLE);
+                    }
                 }
             }
         }
-    }
-    for p in overlay.frontiers {
-        canvas.dot(*p, 2, FRONTIER);
-    }
-    for p in overlay.trajectory {
-        canvas.dot(*p, 0, TRAJECTORY);
-    }
-    for p in overlay.rejected {
-        canvas.dot(*p, 3, REJECTED);
-    }
-    for p in overlay.goals {
-        canvas.dot(*p, 3, GOAL);
-    }
-    if let Some(t) = overlay.target {
-        canvas.dot(t, 3, TARGET);
-    }
-    if let Some(p) = overlay.trajectory.last() {
-        canvas.dot(*p, 3, AGENT);
-    }
-    MapImage {
-        png: encode_png(n, &canvas.rgb),
-        origin_x_m: f64::from(origin[0]),
-        origin_y_m: f64::from(origin[1]),
-        cell_m: f64::from(cell_m),
+        for p in &self.frontiers {
+            canvas.dot(*p, 2, FRONTIER);
+        }
+        for p in &self.trajectory {
+            canvas.dot(*p, 0, TRAJECTORY);
+        }
+        for p in &self.rejected {
+            canvas.dot(*p, 3, REJECTED);
+        }
+        for p in &self.goals {
+            canvas.dot(*p, 3, GOAL);
+        }
+        if let Some(t) = self.target {
+            canvas.dot(t, 3, TARGET);
+        }
+        if let Some(p) = self.trajectory.last() {
+            canvas.dot(*p, 3, AGENT);
+        }
+        MapImage {
+            png: encode_png(n, &canvas.rgb),
+            origin_x_m: f64::from(self.origin[0]),
+            origin_y_m: f64::from(self.origin[1]),
+            cell_m: f64::from(self.cell_m),
+        }
     }
 }
 

@@ -27,5 +27,6 @@ pub use decision::{
     RejectionCause, SubgraphExplanation, Target, TargetKind, Timings,
 };
 pub use goal::{GoalObject, best_candidate};
+pub use map_render::MapSketch;
 pub use navigator::{Ingested, MapImage, NavParams, Navigator};
 pub use policy::{OptionError, Policy, Reasoner};

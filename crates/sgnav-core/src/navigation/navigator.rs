@@ -11,6 +11,7 @@ use super::decision::{
 use super::explainer::explain_frontier;
 use super::frontier_select::{FrontierSelector, TARGET_REACHED_M};
 use super::goal_tracker::{Assessment, GoalParams, GoalTracker};
+use super::map_render::MapSketch;
 use super::mapper::{Mapper, MapperParams};
 use super::planning::{PlanningMask, approach_cell, reachable_frontiers};
 use super::policy::Policy;
@@ -581,8 +582,13 @@ impl Navigator {
     }
 
     pub fn map_image(&self) -> MapImage {
+        self.map_sketch().render()
+    }
+
+    /// What [`Navigator::map_image`] draws, copied out so it can be rendered elsewhere.
+    pub fn map_sketch(&self) -> MapSketch {
         let (active, rejected) = self.goals.positions();
-        super::map_render::render(
+        super::map_render::sketch(
             self.mapper.grid(),
             self.p.grid,
             &super::map_render::Overlay {
