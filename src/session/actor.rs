@@ -120,6 +120,22 @@ pub fn unix_now_s() -> f64 {
         .unwrap_or(0.0)
 }
 
+/// The value of a navigator call run under `catch_unwind`; `None`, logged as a warning
+/// naming `what`, if it panicked.
+fn caught<T>(session_id: &str, what: &str, result: std::thread::Result<T>) -> Option<T> {
+    match result {
+        Ok(v) => Some(v),
+        Err(payload) => {
+            tracing::warn!(
+                session_id,
+                panic = %panic_message(payload.as_ref()),
+                "{what} failed"
+            );
+            None
+        }
+    }
+}
+
 fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
         (*s).to_string()
@@ -235,21 +251,10 @@ impl Actor {
         }
         let nav = &self.nav;
         let id = &self.id;
-        match catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id)))) {
-            Ok(g) => {
-                let g = Arc::new(g);
-                self.graph = Some((version, g.clone()));
-                Some(g)
-            }
-            Err(payload) => {
-                tracing::warn!(
-                    session_id = %self.id,
-                    panic = %panic_message(payload.as_ref()),
-                    "graph snapshot failed"
-                );
-                None
-            }
-        }
+        let built = catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id))));
+        let g = Arc::new(caught(&self.id, "graph snapshot", built)?);
+        self.graph = Some((version, g.clone()));
+        Some(g)
     }
 
     /// Keeps the graph as it is now in the history, at its version.
@@ -270,17 +275,8 @@ impl Actor {
         }
         let graph = self.current_graph();
         let nav = &self.nav;
-        let map = match catch_unwind(AssertUnwindSafe(|| nav.map_sketch())) {
-            Ok(m) => Some(Arc::new(PublishedMap::new(m))),
-            Err(payload) => {
-                tracing::warn!(
-                    session_id = %self.id,
-                    panic = %panic_message(payload.as_ref()),
-                    "map sketch failed"
-                );
-                None
-            }
-        };
+        let sketch = catch_unwind(AssertUnwindSafe(|| nav.map_sketch()));
+        let map = caught(&self.id, "map sketch", sketch).map(|m| Arc::new(PublishedMap::new(m)));
         self.reads.send_modify(|r| {
             if let Some(g) = graph {
                 r.graph = g;
