@@ -1,5 +1,6 @@
-//! One tokio task per session, owning all of that session's state; reached only through
-//! its bounded mailbox, so no lock guards the map or the planner.
+//! One tokio task per session, owning all of that session's state; frames reach it only
+//! through its bounded mailbox, so no lock guards the map or the planner. Reads do not go
+//! through the mailbox: the actor publishes snapshots for them ([`super::reads`]).
 
 #[cfg(feature = "fault-injection")]
 pub mod fault;
@@ -7,11 +8,12 @@ mod replay;
 
 use super::error::SessionError;
 use super::history::{AgentPlace, HistoryStore};
+use super::reads::{PublishedMap, Reads};
 use super::spec::SessionSpec;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
 use crate::storage::{FrameRecord, Storage, StoredFrame};
 use sgnav_client::wire::{Decision, DecisionRecord, Mode, SceneGraph, SessionOutcome, TargetKind};
-use sgnav_core::navigation::{MapImage, Navigator};
+use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{Frame, Limits};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
@@ -26,12 +28,6 @@ pub(crate) enum Command {
         frame_pb: Option<Vec<u8>>,
         decode_ms: f64,
         reply: oneshot::Sender<Result<Arc<Decision>, SessionError>>,
-    },
-    Map {
-        reply: oneshot::Sender<Result<MapImage, SessionError>>,
-    },
-    Graph {
-        reply: oneshot::Sender<Result<SceneGraph, SessionError>>,
     },
 }
 
@@ -68,6 +64,11 @@ pub(crate) struct Actor {
     pub last: Option<(u64, Arc<Decision>)>,
     pub failed: Option<String>,
     pub graph_version: u64,
+    /// The wire graph last built, at its version: what the history and the readers get
+    /// until the version changes.
+    pub graph: Option<(u64, Arc<SceneGraph>)>,
+    /// The snapshots readers answer from, published after every frame.
+    pub reads: watch::Sender<Reads>,
     /// Where this session's decisions, graph snapshots and final state are kept.
     pub history: Arc<dyn HistoryStore>,
     /// The durable store; `None` with `storage.url = "none"`.
@@ -114,6 +115,22 @@ pub fn unix_now_s() -> f64 {
         .unwrap_or(0.0)
 }
 
+/// The value of a navigator call run under `catch_unwind`; `None`, logged as a warning
+/// naming `what`, if it panicked.
+fn caught<T>(session_id: &str, what: &str, result: std::thread::Result<T>) -> Option<T> {
+    match result {
+        Ok(v) => Some(v),
+        Err(payload) => {
+            tracing::warn!(
+                session_id,
+                panic = %panic_message(payload.as_ref()),
+                "{what} failed"
+            );
+            None
+        }
+    }
+}
+
 fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
         (*s).to_string()
@@ -137,6 +154,7 @@ impl Actor {
         if !self.restore.is_empty() {
             self.replay_restored(&cancel, &shutdown).await;
         }
+        self.publish_reads();
         self.ready.send_replace(true);
         let mut deadline = tokio::time::Instant::now() + self.idle_timeout;
         let reason = loop {
@@ -209,34 +227,59 @@ impl Actor {
                 let result = self
                     .on_frame(*frame, frame_pb, decode_ms, cancel, shutdown)
                     .await;
+                // Before the reply: a client that has its decision reads its graph and map.
+                self.publish_reads();
                 // The client may have gone away; the decision is kept for a replay.
                 let _ = reply.send(result);
-            }
-            Command::Map { reply } => {
-                let result = match &self.failed {
-                    Some(reason) => Err(self.failed_error(reason)),
-                    None => Ok(self.nav.map_image()),
-                };
-                let _ = reply.send(result);
-            }
-            Command::Graph { reply } => {
-                let _ = reply.send(Ok(crate::contract::graph(self.nav.graph(&self.id))));
             }
         }
     }
 
-    /// Keeps the graph as it is now in the history, at its version.
-    fn snapshot_graph(&mut self) {
+    /// The wire graph at the navigator's current version: the one built last if the
+    /// version has not changed since, else built now (`None` if building it panicked).
+    fn current_graph(&mut self) -> Option<Arc<SceneGraph>> {
+        let version = self.nav.graph_version();
+        if let Some((v, g)) = &self.graph
+            && *v == version
+        {
+            return Some(g.clone());
+        }
         let nav = &self.nav;
         let id = &self.id;
-        match catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id)))) {
-            Ok(g) => self.history.record_graph(&self.id, Arc::new(g)),
-            Err(payload) => tracing::warn!(
-                session_id = %self.id,
-                panic = %panic_message(payload.as_ref()),
-                "graph snapshot for the history failed"
-            ),
+        let built = catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id))));
+        let g = Arc::new(caught(&self.id, "graph snapshot", built)?);
+        self.graph = Some((version, g.clone()));
+        Some(g)
+    }
+
+    /// Keeps the graph as it is now in the history, at its version.
+    fn snapshot_graph(&mut self) {
+        if let Some(g) = self.current_graph() {
+            self.history.record_graph(&self.id, g);
         }
+    }
+
+    /// Publishes the snapshots readers answer from: the graph at its current version and
+    /// a sketch of the map, or, for a failed session, only why it failed (its navigator
+    /// is not asked again; readers keep the graph published last).
+    fn publish_reads(&mut self) {
+        if let Some(reason) = &self.failed {
+            let reason: Arc<str> = Arc::from(reason.as_str());
+            self.reads.send_modify(|r| r.failed = Some(reason));
+            return;
+        }
+        let graph = self.current_graph();
+        let nav = &self.nav;
+        let sketch = catch_unwind(AssertUnwindSafe(|| nav.map_sketch()));
+        let map = caught(&self.id, "map sketch", sketch).map(|m| Arc::new(PublishedMap::new(m)));
+        self.reads.send_modify(|r| {
+            if let Some(g) = graph {
+                r.graph = g;
+            }
+            if let Some(m) = map {
+                r.map = m;
+            }
+        });
     }
 
     /// Keeps the map as it is now in the history, for the timeline's step `step`.

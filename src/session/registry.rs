@@ -1,14 +1,18 @@
 //! The session registry: creates actors, routes requests to them by id, and decodes
 //! frames before they reach an actor so a bad frame never costs a session its turn. It
 //! also answers from the [`HistoryStore`] for what outlives an actor: decision pages,
-//! graph snapshots, and the final state and map of recently closed sessions.
+//! graph snapshots, and the final state and map of recently closed sessions. The live
+//! graph and map come from the snapshots each actor publishes ([`super::reads`]), never
+//! through its mailbox.
 
+mod lookups;
 mod restore;
 mod seats;
 
 use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix_now_s};
 use super::error::SessionError;
 use super::history::{GraphLookupError, HistoryStore, MapSnapshot, MemoryHistory};
+use super::reads::{PublishedMap, Reads};
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
 use crate::config::Config;
 use crate::llm::LlmPool;
@@ -17,8 +21,8 @@ use crate::metrics::{Metrics, OutcomeLabels};
 use crate::storage::{SessionRecord, Storage, StoredFrame};
 use dashmap::DashMap;
 use seats::{Seat, SeatLimits, Seats};
-use sgnav_client::wire::{Decision, DecisionPage, SceneGraph};
-use sgnav_core::navigation::{MapImage, Navigator};
+use sgnav_client::wire::Decision;
+use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{self, Limits, PerceptionError, RawFrame};
 use sgnav_core::reasoning::{EmbeddedReasoner, Reasoner};
 use std::sync::Arc;
@@ -35,6 +39,8 @@ pub struct SessionHandle {
     pub spec: Arc<SessionSpec>,
     tx: mpsc::Sender<Command>,
     info: watch::Receiver<SessionInfo>,
+    /// The graph and map as the actor last published them.
+    reads: watch::Receiver<Reads>,
     events: broadcast::Sender<SessionEvent>,
     cancel: CancellationToken,
     /// False while the actor replays a restored session's stored frames: requests wait
@@ -349,11 +355,18 @@ impl Registry {
             Some(r) => r.clone(),
             None => self.reasoner.clone(),
         };
+        let nav = Navigator::new(params, reasoner)
+            .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?;
+        // What readers see until the actor publishes: the navigator as it starts.
+        let (reads_tx, reads_rx) = watch::channel(Reads {
+            graph: Arc::new(crate::contract::graph(nav.graph(&id))),
+            map: Arc::new(PublishedMap::new(nav.map_sketch())),
+            failed: None,
+        });
         let actor = Actor {
             id: id.clone(),
             spec: spec.clone(),
-            nav: Navigator::new(params, reasoner)
-                .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?,
+            nav,
             llm,
             sync_timeout: Duration::from_millis(self.cfg.llm.sync_timeout_ms),
             decision_deadline: Duration::from_millis(self.cfg.llm.decision_deadline_ms),
@@ -366,6 +379,8 @@ impl Registry {
             last: None,
             failed: None,
             graph_version: 0,
+            graph: None,
+            reads: reads_tx,
             history: self.history.clone(),
             storage: self.storage.clone(),
             pending: None,
@@ -379,6 +394,7 @@ impl Registry {
             spec,
             tx,
             info: info_rx,
+            reads: reads_rx,
             events,
             cancel: cancel.clone(),
             ready: ready_rx,
@@ -411,102 +427,11 @@ impl Registry {
         Ok(info)
     }
 
-    /// Who owns session `id` (live, recently closed, or in the store, restoring it if
-    /// open there): the name of the key that created it, `None` if it was created with
-    /// authentication off. Unknown ids are `NotFound`.
-    pub async fn owner_of(self: &Arc<Self>, id: &str) -> Result<Option<String>, SessionError> {
-        self.load(id).await?;
-        if let Some(handle) = self.sessions.get(id) {
-            return Ok(handle.value().info.borrow().owner.clone());
-        }
-        if let Some(info) = self.history.closed_info(id) {
-            return Ok(info.owner);
-        }
-        if let Some(storage) = &self.storage
-            && let Some(stored) = storage
-                .session(id)
-                .await
-                .map_err(|e| SessionError::Storage(e.to_string()))?
-        {
-            return Ok(stored.owner);
-        }
-        Err(SessionError::NotFound(id.to_string()))
-    }
-
-    /// Sessions holding a place: live ones and those being created.
-    pub fn seats_taken(&self) -> usize {
-        self.seats.all()
-    }
-
     pub fn get(&self, id: &str) -> Result<SessionHandle, SessionError> {
         self.sessions
             .get(id)
             .map(|h| h.value().clone())
             .ok_or_else(|| SessionError::NotFound(id.to_string()))
-    }
-
-    /// Live sessions ordered by creation time, so listings are stable; with
-    /// `include_recent`, then the closed sessions still kept, newest first.
-    pub fn list(&self, include_recent: bool) -> Vec<SessionInfo> {
-        let mut all: Vec<SessionInfo> = self.sessions.iter().map(|h| h.value().info()).collect();
-        all.sort_by(|a, b| {
-            a.created_at_s
-                .total_cmp(&b.created_at_s)
-                .then(a.session_id.cmp(&b.session_id))
-        });
-        if include_recent {
-            let live: std::collections::HashSet<String> =
-                all.iter().map(|i| i.session_id.clone()).collect();
-            // A session closing right now can be in both; the live entry wins.
-            all.extend(
-                self.history
-                    .recent()
-                    .into_iter()
-                    .filter(|i| !live.contains(&i.session_id)),
-            );
-        }
-        all
-    }
-
-    /// One page of a session's decisions, with the session as it is (live) or as it
-    /// ended (recently closed).
-    pub async fn decisions(
-        &self,
-        id: &str,
-        after_seq: Option<u64>,
-        limit: usize,
-    ) -> Result<DecisionPage, SessionError> {
-        let live = self.sessions.get(id).map(|h| h.value().info());
-        let info = match live.or_else(|| self.history.closed_info(id)) {
-            Some(info) => info,
-            None => return self.stored_decisions(id, after_seq, limit).await,
-        };
-        let page = self
-            .history
-            .decisions(id, after_seq, limit)
-            .ok_or_else(|| SessionError::NotFound(id.to_string()))?;
-        Ok(DecisionPage {
-            session: info,
-            decisions: page.decisions,
-            next_after_seq: page.next_after_seq,
-            dropped: page.dropped,
-        })
-    }
-
-    /// The graph as it was at `version` (the newest snapshot kept at or before it), for
-    /// live and recently closed sessions.
-    pub fn graph_at(&self, id: &str, version: u64) -> Result<Arc<SceneGraph>, SessionError> {
-        if !self.sessions.contains_key(id) && self.history.closed_info(id).is_none() {
-            return Err(SessionError::NotFound(id.to_string()));
-        }
-        self.history
-            .graph_at(id, Some(version))
-            .map_err(|e| match e {
-                GraphLookupError::UnknownSession(_) => SessionError::NotFound(id.to_string()),
-                GraphLookupError::VersionGone { .. } => {
-                    SessionError::SnapshotGone(format!("session {id}: {e}"))
-                }
-            })
     }
 
     /// Closes a session. With a store, the session is closed there before this returns
@@ -628,61 +553,5 @@ impl Registry {
             .await
             .map_err(|_| SessionError::Closed(id.to_string()))??;
         Ok(decision)
-    }
-
-    /// The map as it was after the decision at `step` (the newest snapshot kept at or
-    /// before it), for live and recently closed sessions.
-    pub fn map_at(&self, id: &str, step: u64) -> Result<MapSnapshot, SessionError> {
-        if !self.sessions.contains_key(id) && self.history.closed_info(id).is_none() {
-            return Err(SessionError::NotFound(id.to_string()));
-        }
-        self.history.map_at(id, step).ok_or_else(|| {
-            SessionError::SnapshotGone(format!(
-                "session {id}: no map snapshot at or before step {step} is kept"
-            ))
-        })
-    }
-
-    /// The live map; for a recently closed session, its map when it ended.
-    pub async fn map_image(&self, id: &str) -> Result<MapImage, SessionError> {
-        let handle = match self.get(id) {
-            Ok(h) => h,
-            Err(e) => return self.history.closed_map(id).ok_or(e),
-        };
-        let (reply, answer) = oneshot::channel();
-        handle
-            .tx
-            .send(Command::Map { reply })
-            .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?;
-        answer
-            .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?
-    }
-
-    /// The live graph; for a recently closed session, its last snapshot.
-    pub async fn graph(&self, id: &str) -> Result<SceneGraph, SessionError> {
-        let handle = match self.get(id) {
-            Ok(h) => h,
-            Err(e) => {
-                if self.history.closed_info(id).is_none() {
-                    return Err(e);
-                }
-                return self
-                    .history
-                    .graph_at(id, None)
-                    .map(|g| g.as_ref().clone())
-                    .map_err(|_| e);
-            }
-        };
-        let (reply, answer) = oneshot::channel();
-        handle
-            .tx
-            .send(Command::Graph { reply })
-            .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?;
-        answer
-            .await
-            .map_err(|_| SessionError::Closed(id.to_string()))?
     }
 }

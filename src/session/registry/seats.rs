@@ -64,7 +64,8 @@ impl Seats {
     }
 
     /// Sessions holding a place (live, or being created).
-    pub(super) fn all(&self) -> usize {
+    #[cfg(test)]
+    fn all(&self) -> usize {
         self.counts.lock().unwrap_or_else(|p| p.into_inner()).all
     }
 }
