@@ -1,6 +1,6 @@
 //! `sgnav bench`: prints per-stage frame times (median, p95), the memory of one session,
-//! planner time on a large explored map, and throughput and latency of a loopback load run
-//! against a real server. Numbers, not assertions: tests never time anything.
+//! planner time on a large explored map, throughput and latency of a loopback load run
+//! against a real server, and the isolation run ([`crate::bench_isolation`]). Numbers, not assertions: tests never time anything.
 
 use crate::api;
 use crate::config::Config;
@@ -69,6 +69,8 @@ pub struct BenchArgs {
     /// With --llm-url: skip the batched-versus-per-pair edge table.
     #[arg(long)]
     pub llm_skip_relations: bool,
+    #[command(flatten)]
+    pub isolation: crate::bench_isolation::IsolationArgs,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -137,6 +139,24 @@ fn detections(w: u32, h: u32) -> Vec<RawDetection> {
             }
         })
         .collect()
+}
+
+/// [`detections`] as the HTTP frame body's `detections` array.
+pub(crate) fn detection_json(w: u32, h: u32) -> serde_json::Value {
+    let all: Vec<serde_json::Value> = detections(w, h)
+        .into_iter()
+        .map(|d| {
+            let mut v = serde_json::json!({"label": d.label, "score": d.score, "bbox": d.bbox});
+            if let (Some(m), Some(obj)) = (d.mask, v.as_object_mut()) {
+                obj.insert(
+                    "mask".to_string(),
+                    serde_json::json!({"size": m.size, "counts": m.counts}),
+                );
+            }
+            v
+        })
+        .collect();
+    serde_json::Value::Array(all)
 }
 
 pub(crate) struct SyntheticFrame {
@@ -546,6 +566,9 @@ pub async fn run(args: BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()>
         })
         .await;
     }
+    if args.isolation.isolation_only {
+        return crate::bench_isolation::run(&args.isolation).await;
+    }
     let a = args.clone();
     tokio::task::spawn_blocking(move || stage_bench(&a, heap)).await??;
     if !args.skip_load {
@@ -553,6 +576,9 @@ pub async fn run(args: BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()>
     }
     if !args.skip_storage {
         crate::bench_storage::run(&args).await?;
+    }
+    if !args.isolation.skip_isolation {
+        crate::bench_isolation::run(&args.isolation).await?;
     }
     Ok(())
 }

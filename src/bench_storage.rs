@@ -15,19 +15,28 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// A server of this process on a free port, stopped by dropping `stop`.
-struct Running {
-    base: String,
+pub(crate) struct Running {
+    pub base: String,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     done: tokio::task::JoinHandle<anyhow::Result<()>>,
 }
 
 impl Running {
     async fn start(storage_url: &str, sessions: usize) -> anyhow::Result<Self> {
+        Self::with(|cfg| {
+            cfg.session.max_sessions = cfg.session.max_sessions.max(sessions + 1);
+            cfg.storage.url = storage_url.to_string();
+        })
+        .await
+    }
+
+    /// A server on the bench's defaults (loopback, free port, long idle timeout) as
+    /// changed by `tweak`.
+    pub async fn with(tweak: impl FnOnce(&mut Config)) -> anyhow::Result<Self> {
         let mut cfg = Config::default();
         cfg.server.listen = "127.0.0.1:0".to_string();
         cfg.session.idle_timeout_s = 600.0;
-        cfg.session.max_sessions = cfg.session.max_sessions.max(sessions + 1);
-        cfg.storage.url = storage_url.to_string();
+        tweak(&mut cfg);
         cfg.validate()?;
         let cfg = Arc::new(cfg);
         let (listener, addr) = api::bind(&cfg).await?;
@@ -52,7 +61,7 @@ impl Running {
             .await?)
     }
 
-    async fn stop(mut self) -> anyhow::Result<()> {
+    pub async fn stop(mut self) -> anyhow::Result<()> {
         if let Some(tx) = self.stop.take() {
             let _ = tx.send(());
         }
@@ -60,16 +69,20 @@ impl Running {
     }
 }
 
-async fn create_sessions(
+/// Opens `n` sessions with `request` (the bench's default request when `None`).
+pub(crate) async fn create_sessions(
     client: &reqwest::Client,
     base: &str,
     n: usize,
+    request: Option<&crate::session::CreateSessionRequest>,
 ) -> anyhow::Result<Vec<String>> {
+    let default = bench_request();
+    let request = request.unwrap_or(&default);
     let mut ids = Vec::with_capacity(n);
     for _ in 0..n {
         let v: serde_json::Value = client
             .post(format!("{base}/v1/sessions"))
-            .json(&bench_request())
+            .json(request)
             .send()
             .await?
             .error_for_status()?
@@ -135,7 +148,7 @@ async fn paced(
     let client = reqwest::Client::builder()
         .pool_max_idle_per_host(256)
         .build()?;
-    let ids = create_sessions(&client, &server.base, sessions).await?;
+    let ids = create_sessions(&client, &server.base, sessions, None).await?;
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let mut tasks = Vec::new();
@@ -301,7 +314,7 @@ pub async fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let client = reqwest::Client::builder()
         .pool_max_idle_per_host(256)
         .build()?;
-    let ids = create_sessions(&client, &server.base, sessions).await?;
+    let ids = create_sessions(&client, &server.base, sessions, None).await?;
     let seconds = (args.storage_seconds / 2.0).max(1.0);
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let started = Instant::now();
@@ -344,7 +357,7 @@ pub async fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let many = many_detections();
     let rich = frame_body_tails(&frames, |_| many.clone());
     let server = Running::start(&db.url(), 1).await?;
-    let ids = create_sessions(&client, &server.base, 1).await?;
+    let ids = create_sessions(&client, &server.base, 1, None).await?;
     let id = ids.first().cloned().unwrap_or_default();
     let url = format!("{}/v1/sessions/{id}/frames", server.base);
     let n = args.recovery_frames.max(1);

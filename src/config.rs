@@ -12,6 +12,8 @@ use std::path::Path;
 pub struct Config {
     pub server: ServerConfig,
     pub session: SessionConfig,
+    /// The threads that run per-frame work, off the async I/O workers.
+    pub compute: ComputeConfig,
     pub map: MapConfig,
     pub agent: AgentConfig,
     pub navigation: NavigationConfig,
@@ -66,6 +68,14 @@ pub struct SessionConfig {
     /// stall). Off by default, and refused unless the build has the `fault-injection`
     /// feature, which only the test command enables.
     pub fault_injection: bool,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ComputeConfig {
+    /// Compute threads shared by all sessions, served round-robin by session; 0 (the
+    /// default) is one per available CPU core.
+    pub threads: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

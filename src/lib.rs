@@ -1,8 +1,9 @@
 //! sgnav: the navigation brain for fleets of robots. SG-Nav object-goal navigation as a
 //! long-running service: sessions are actors, frames go in, decisions come out.
 //!
-//! Dependency direction: `api → {auth, session → {storage, llm, sgnav-core (perception,
-//! mapping, navigation, graph, reasoning)}}`; `auth` (keys, roles, tickets) knows no
+//! Dependency direction: `api → {auth, session → {compute, storage, llm, sgnav-core
+//! (perception, mapping, navigation, graph, reasoning)}}`; `compute` (the thread pool for
+//! per-frame work) knows no session; `auth` (keys, roles, tickets) knows no
 //! transport; `storage` keeps frames and decisions as wire types;
 //! `sim` and `bench` are clients of the public API.
 
@@ -10,9 +11,11 @@ pub mod api;
 pub mod auth;
 pub mod bench;
 pub mod bench_geometry;
+pub mod bench_isolation;
 pub mod bench_llm;
 pub mod bench_plan;
 pub mod bench_storage;
+pub mod compute;
 pub mod config;
 pub mod contract;
 pub mod fuzzing;

@@ -48,6 +48,8 @@ pub struct Metrics {
     pub storage: crate::storage::StorageStats,
     /// The shared LLM pool's families (`sgnav_llm_*`).
     pub llm: crate::llm::LlmMetrics,
+    /// The compute pool's families (`sgnav_compute_*`).
+    pub compute: crate::compute::ComputeStats,
 }
 
 fn stage_histogram() -> Histogram {
@@ -121,9 +123,12 @@ impl Metrics {
         let storage = crate::storage::StorageStats::default();
         storage.register(&mut registry);
         let llm = crate::llm::LlmMetrics::register(&mut registry);
+        let compute = crate::compute::ComputeStats::default();
+        compute.register(&mut registry);
         Self {
             registry,
             llm,
+            compute,
             frames,
             decisions,
             rejected,

@@ -106,9 +106,10 @@ async fn full_mailbox_is_429_with_retry_after_and_nothing_acknowledged_is_lost()
     .await;
     let client = reqwest::Client::new();
     let id = create_session(&client, &server, "chair", "fbe").await;
-    // Frame 1 stalls the actor (FAULT_INJECTION_STALL_MS); frame 2 waits in the one-slot
-    // mailbox; frame 3 is refused. Each step waits for the server to have handed the
-    // previous frame to the actor, so the order is the server's, not a guess.
+    // Frame 1 stalls its step (FAULT_INJECTION_STALL_MS on a compute thread); frame 2 is
+    // admitted (the one mailbox slot) and waits for its turn on the compute pool, which a
+    // session holds one job at a time; frame 3 is refused. Each step waits for the
+    // server's signal that the previous one happened, so the order is the server's.
     let stalled = spawn_post(
         &client,
         &server,
@@ -116,8 +117,20 @@ async fn full_mailbox_is_429_with_retry_after_and_nothing_acknowledged_is_lost()
         with_label(frame(1), FAULT_INJECTION_STALL_LABEL),
     );
     until_frames_handed_to_actors(&server, 1).await;
+    eventually("frame 1's step running", || async {
+        let text = server.get_text("/metrics").await;
+        common::metric(&text, "sgnav_compute_running_jobs") == Some(1.0)
+    })
+    .await;
     let queued = spawn_post(&client, &server, &id, frame(2));
-    until_frames_handed_to_actors(&server, 2).await;
+    eventually(
+        "frame 2 admitted and waiting for the compute pool",
+        || async {
+            let text = server.get_text("/metrics").await;
+            common::metric(&text, "sgnav_compute_queued_jobs") == Some(1.0)
+        },
+    )
+    .await;
     let refused = post(&client, &server, &id, &frame(3)).await;
     assert_eq!(refused.status(), 429);
     assert_eq!(refused.headers()["retry-after"], "2");

@@ -229,6 +229,8 @@ impl ApiError {
                 detail: e.to_string(),
                 field: Some("seq".to_string()),
             },
+            // Already logged under its incident id by the registry.
+            FrameError::Internal(detail) => Self::Internal(detail),
         }
     }
 

@@ -155,7 +155,7 @@ impl Navigator for NavigatorService {
         let raw = conv::raw_frame(frame);
         let decision = self
             .registry
-            .submit_frame(&req.session_id, &raw)
+            .submit_frame(&req.session_id, raw)
             .await
             .map_err(|e| self.reject(ApiError::from_frame(e, self.retry_after_s())))?;
         Ok(Response::new(conv::decision(&decision)))
@@ -272,7 +272,7 @@ impl Navigator for NavigatorService {
                     continue;
                 }
                 let raw = conv::raw_frame(frame);
-                let result = match registry.submit_frame(&req.session_id, &raw).await {
+                let result = match registry.submit_frame(&req.session_id, raw).await {
                     Ok(d) => pb::navigate_response::Result::Decision(conv::decision(&d)),
                     Err(e) => {
                         let e = ApiError::from_frame(e, retry_after_s);

@@ -4,14 +4,14 @@
 use super::auth::{authorize_frame, authorize_session, creator};
 use super::dto::{FrameJson, Health, SessionList, raw_frame};
 use super::error::ApiError;
-use super::json::ApiJson;
+use super::json::{ApiJson, read_body};
 use super::sse;
 use crate::auth::{Access, Auth, Principal};
 use crate::session::history::{DEFAULT_PAGE, MAX_PAGE};
-use crate::session::{CreateSessionRequest, Registry};
+use crate::session::{CreateSessionRequest, Registry, SubmitError};
 use axum::Router;
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{Extension, FromRequest, Path, Query, State};
+use axum::extract::{Extension, Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use std::collections::HashMap;
@@ -205,7 +205,9 @@ async fn delete_session(
 }
 
 /// Admission comes first, before the body is read: a busy session costs an overloaded
-/// server nothing but this check.
+/// server nothing but this check. The body is read here; parsing it (a 640×480 frame is
+/// a few hundred kilobytes of JSON) runs on the compute pool with the frame's decoding,
+/// in the session's turn.
 #[tracing::instrument(skip_all, fields(session_id = %id, seq))]
 async fn submit_frame(
     State(st): State<AppState>,
@@ -218,18 +220,26 @@ async fn submit_frame(
         .registry
         .admit(&id)
         .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
-    let ApiJson(frame) = ApiJson::<FrameJson>::from_request(request, &()).await?;
-    tracing::Span::current().record("seq", frame.seq);
-    let raw = raw_frame(frame).map_err(|(field, detail)| ApiError::Invalid {
-        detail: format!("{field}: {detail}"),
-        field: Some(field.to_string()),
-    })?;
+    let body = read_body(request).await?;
     let decision = st
         .registry
-        .submit_admitted(admission, &raw)
+        .submit_parsed(admission, move || parse_frame(&body))
         .await
-        .map_err(|e| ApiError::from_frame(e, st.retry_after_s()))?;
+        .map_err(|e| match e {
+            SubmitError::Parse(e) => e,
+            SubmitError::Frame(e) => ApiError::from_frame(e, st.retry_after_s()),
+        })?;
+    tracing::Span::current().record("seq", decision.seq);
     Ok(axum::Json(decision.as_ref()).into_response())
+}
+
+/// A frame's JSON body as the navigator's input (runs on a compute thread).
+fn parse_frame(body: &[u8]) -> Result<sgnav_core::perception::RawFrame, ApiError> {
+    let frame: FrameJson = super::json::parse(body)?;
+    raw_frame(frame).map_err(|(field, detail)| ApiError::Invalid {
+        detail: format!("{field}: {detail}"),
+        field: Some(field.to_string()),
+    })
 }
 
 #[tracing::instrument(skip_all, fields(session_id = %id))]

@@ -19,21 +19,27 @@ where
 {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
-        let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
-            if rejection.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
-                ApiError::PayloadTooLarge {
-                    limit_bytes: body_limit_hint(),
-                }
-            } else {
-                ApiError::Malformed {
-                    detail: format!("could not read the request body: {rejection}"),
-                    field: None,
-                }
-            }
-        })?;
+    async fn from_request(req: Request, _state: &S) -> Result<Self, Self::Rejection> {
+        let bytes = read_body(req).await?;
         parse(&bytes).map(ApiJson)
     }
+}
+
+/// The request's body, within the configured limit; parsing is left to the caller (the
+/// frame route parses on the compute pool).
+pub async fn read_body(req: Request) -> Result<Bytes, ApiError> {
+    Bytes::from_request(req, &()).await.map_err(|rejection| {
+        if rejection.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::PayloadTooLarge {
+                limit_bytes: body_limit_hint(),
+            }
+        } else {
+            ApiError::Malformed {
+                detail: format!("could not read the request body: {rejection}"),
+                field: None,
+            }
+        }
+    })
 }
 
 static BODY_LIMIT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

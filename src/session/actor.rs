@@ -1,25 +1,36 @@
 //! One tokio task per session, owning all of that session's state; frames reach it only
-//! through its bounded mailbox, so no lock guards the map or the planner. Reads do not go
-//! through the mailbox: the actor publishes snapshots for them ([`super::reads`]).
+//! through its bounded mailbox. Reads do not go through the mailbox: the actor publishes
+//! snapshots for them ([`super::reads`]).
+//!
+//! The task itself does no heavy work: each frame's step (mapping, the scene graph,
+//! reasoning, planning, the views it leaves) runs as a job on the shared compute pool
+//! ([`crate::compute`]) while the task awaits it, so the async workers stay free for I/O,
+//! reads and health checks. The navigator sits behind a mutex only so that a job on a
+//! compute thread can borrow it; the actor runs one job at a time and reads the
+//! navigator's counters only between jobs, so the lock is never contended.
 
 #[cfg(feature = "fault-injection")]
 pub mod fault;
 mod replay;
+mod step;
+mod views;
 
 use super::error::SessionError;
 use super::history::{AgentPlace, HistoryStore};
-use super::reads::{PublishedMap, Reads};
+use super::reads::Reads;
 use super::spec::SessionSpec;
+use crate::compute::ComputePool;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
 use crate::storage::{FrameRecord, Storage, StoredFrame};
 use sgnav_client::wire::{Decision, DecisionRecord, Mode, SceneGraph, SessionOutcome, TargetKind};
 use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{Frame, Limits};
-use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use step::ms_since;
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_util::sync::CancellationToken;
+use views::Views;
 
 pub(crate) enum Command {
     Frame {
@@ -50,7 +61,9 @@ pub enum SessionEvent {
 pub(crate) struct Actor {
     pub id: Arc<str>,
     pub spec: Arc<SessionSpec>,
-    pub nav: Navigator,
+    pub nav: Arc<Mutex<Navigator>>,
+    /// Where the navigator's steps run.
+    pub compute: ComputePool,
     /// The navigator's reasoner when it is the LLM one: the actor waits on it.
     pub llm: Option<Arc<crate::llm::LlmReasoner>>,
     pub sync_timeout: Duration,
@@ -63,6 +76,7 @@ pub(crate) struct Actor {
     pub fault_injection: bool,
     pub last: Option<(u64, Arc<Decision>)>,
     pub failed: Option<String>,
+    /// The graph version last recorded in the history and announced on the event stream.
     pub graph_version: u64,
     /// The wire graph last built, at its version: what the history and the readers get
     /// until the version changes.
@@ -131,7 +145,7 @@ fn caught<T>(session_id: &str, what: &str, result: std::thread::Result<T>) -> Op
     }
 }
 
-fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+pub(crate) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
         (*s).to_string()
     } else if let Some(s) = payload.downcast_ref::<String>() {
@@ -150,11 +164,18 @@ impl Actor {
         cancel: CancellationToken,
         shutdown: CancellationToken,
     ) -> &'static str {
-        self.snapshot_graph();
+        // The graph as it starts, in the history (and, restored, rebuilt below).
+        if let Some(views) = self.views(None).await {
+            self.graph_version = views.version;
+            let graph = self.cache_graph(views.version, views.graph);
+            if let Some(g) = graph {
+                self.history.record_graph(&self.id, g);
+            }
+        }
         if !self.restore.is_empty() {
             self.replay_restored(&cancel, &shutdown).await;
         }
-        self.publish_reads();
+        self.publish_failure();
         self.ready.send_replace(true);
         let mut deadline = tokio::time::Instant::now() + self.idle_timeout;
         let reason = loop {
@@ -184,8 +205,8 @@ impl Actor {
         let map = match self.failed {
             Some(_) => None,
             None => {
-                let nav = &self.nav;
-                catch_unwind(AssertUnwindSafe(|| nav.map_image())).ok()
+                let map = self.on_pool(|nav| nav.map_image()).await;
+                self.logged(map, "final map")
             }
         };
         self.history
@@ -224,74 +245,15 @@ impl Actor {
                 decode_ms,
                 reply,
             } => {
+                // An accepted decision's graph and map are published before the reply
+                // (in `publish`): a client that has its decision reads them.
                 let result = self
-                    .on_frame(*frame, frame_pb, decode_ms, cancel, shutdown)
+                    .on_frame(frame, frame_pb, decode_ms, cancel, shutdown)
                     .await;
-                // Before the reply: a client that has its decision reads its graph and map.
-                self.publish_reads();
+                self.publish_failure();
                 // The client may have gone away; the decision is kept for a replay.
                 let _ = reply.send(result);
             }
-        }
-    }
-
-    /// The wire graph at the navigator's current version: the one built last if the
-    /// version has not changed since, else built now (`None` if building it panicked).
-    fn current_graph(&mut self) -> Option<Arc<SceneGraph>> {
-        let version = self.nav.graph_version();
-        if let Some((v, g)) = &self.graph
-            && *v == version
-        {
-            return Some(g.clone());
-        }
-        let nav = &self.nav;
-        let id = &self.id;
-        let built = catch_unwind(AssertUnwindSafe(|| crate::contract::graph(nav.graph(id))));
-        let g = Arc::new(caught(&self.id, "graph snapshot", built)?);
-        self.graph = Some((version, g.clone()));
-        Some(g)
-    }
-
-    /// Keeps the graph as it is now in the history, at its version.
-    fn snapshot_graph(&mut self) {
-        if let Some(g) = self.current_graph() {
-            self.history.record_graph(&self.id, g);
-        }
-    }
-
-    /// Publishes the snapshots readers answer from: the graph at its current version and
-    /// a sketch of the map, or, for a failed session, only why it failed (its navigator
-    /// is not asked again; readers keep the graph published last).
-    fn publish_reads(&mut self) {
-        if let Some(reason) = &self.failed {
-            let reason: Arc<str> = Arc::from(reason.as_str());
-            self.reads.send_modify(|r| r.failed = Some(reason));
-            return;
-        }
-        let graph = self.current_graph();
-        let nav = &self.nav;
-        let sketch = catch_unwind(AssertUnwindSafe(|| nav.map_sketch()));
-        let map = caught(&self.id, "map sketch", sketch).map(|m| Arc::new(PublishedMap::new(m)));
-        self.reads.send_modify(|r| {
-            if let Some(g) = graph {
-                r.graph = g;
-            }
-            if let Some(m) = map {
-                r.map = m;
-            }
-        });
-    }
-
-    /// Keeps the map as it is now in the history, for the timeline's step `step`.
-    fn snapshot_map(&mut self, step: u64) {
-        let nav = &self.nav;
-        match catch_unwind(AssertUnwindSafe(|| nav.map_image())) {
-            Ok(map) => self.history.record_map(&self.id, step, map),
-            Err(payload) => tracing::warn!(
-                session_id = %self.id,
-                panic = %panic_message(payload.as_ref()),
-                "map snapshot for the history failed"
-            ),
         }
     }
 
@@ -328,49 +290,6 @@ impl Actor {
         self.failed_error(&reason)
     }
 
-    /// Lets LLM answers land until none is pending, the decision deadline passes (or, with
-    /// `sync_llm`, the sync timeout), or the session stops.
-    async fn await_reasoning(
-        &mut self,
-        seq: u64,
-        started: Instant,
-        cancel: &CancellationToken,
-        shutdown: &CancellationToken,
-    ) -> Result<(), SessionError> {
-        let Some(llm) = self.llm.clone() else {
-            return Ok(());
-        };
-        let sync = self.spec.options.sync_llm;
-        let budget = if sync {
-            self.sync_timeout
-        } else {
-            self.decision_deadline
-        };
-        let deadline = tokio::time::Instant::from_std(started + budget);
-        loop {
-            let o = llm.outstanding();
-            if o.landed > 0 {
-                let nav = &mut self.nav;
-                if let Err(payload) = catch_unwind(AssertUnwindSafe(|| nav.reason())) {
-                    return Err(self.fail(seq, payload.as_ref()));
-                }
-                llm.prune_landed();
-                continue;
-            }
-            if (if sync { o.all } else { o.decision_path }) == 0 {
-                return Ok(());
-            }
-            let progressed = tokio::select! {
-                p = llm.wait_progress(deadline) => p,
-                _ = cancel.cancelled() => false,
-                _ = shutdown.cancelled() => false,
-            };
-            if !progressed {
-                return Ok(());
-            }
-        }
-    }
-
     /// Makes a pending decision durable; on success it is published and becomes `last`.
     async fn flush_pending(&mut self) -> Result<Option<Arc<Decision>>, SessionError> {
         let Some(p) = self.pending.take() else {
@@ -381,7 +300,10 @@ impl Actor {
         };
         match storage.append_frame(p.record.clone()).await {
             Ok(()) => {
-                self.publish(p.decision.clone(), p.place, true);
+                // The navigator has not moved since this decision (a pending one blocks
+                // every later frame), so the views built now are its views.
+                let views = self.views(Some(p.decision.step)).await;
+                self.publish(p.decision.clone(), p.place, true, views);
                 Ok(Some(p.decision))
             }
             Err(e) => {
@@ -393,7 +315,7 @@ impl Actor {
 
     async fn on_frame(
         &mut self,
-        frame: Frame,
+        frame: Box<Frame>,
         frame_pb: Option<Vec<u8>>,
         decode_ms: f64,
         cancel: &CancellationToken,
@@ -425,9 +347,9 @@ impl Actor {
             }
         }
         let started = Instant::now();
-        let (mut decision, place) = self.compute(&frame, cancel, shutdown).await?;
+        let (mut decision, place, views) = self.compute(frame, cancel, shutdown).await?;
         decision.timings_ms.decode = decode_ms;
-        decision.timings_ms.total = decode_ms + started.elapsed().as_secs_f64() * 1000.0;
+        decision.timings_ms.total = decode_ms + ms_since(started);
         self.metrics.observe_stage("map", decision.timings_ms.map);
         self.metrics
             .observe_stage("reason", decision.timings_ms.reason);
@@ -439,7 +361,7 @@ impl Actor {
             let now = unix_now_s();
             let kept = DecisionRecord {
                 decided_at_s: now,
-                graph_version: self.nav.graph_version(),
+                graph_version: views.version,
                 position: place.position,
                 heading_rad: place.heading_rad,
                 decision: decision.as_ref().clone(),
@@ -462,58 +384,21 @@ impl Actor {
                 return Err(SessionError::Storage(e.to_string()));
             }
         }
-        self.publish(decision.clone(), place, true);
+        self.publish(decision.clone(), place, true, Some(views));
         Ok(decision)
     }
 
-    /// Runs one frame through the navigator: map, graph, reasoning, plan. Deterministic
-    /// for a given session and frame sequence with the embedded reasoner, which is what
-    /// restoring a session from the store relies on.
-    async fn compute(
-        &mut self,
-        frame: &Frame,
-        cancel: &CancellationToken,
-        shutdown: &CancellationToken,
-    ) -> Result<(Decision, AgentPlace), SessionError> {
-        let started = Instant::now();
-        #[cfg(feature = "fault-injection")]
-        let inject = self.fault_injection && fault::apply(frame);
-        let nav = &mut self.nav;
-        let ingested = catch_unwind(AssertUnwindSafe(|| {
-            #[cfg(feature = "fault-injection")]
-            if inject {
-                fault::panic_now();
-            }
-            nav.ingest(frame)
-        }));
-        let mut ingested = match ingested {
-            Ok(i) => i,
-            Err(payload) => return Err(self.fail(frame.seq, payload.as_ref())),
-        };
-        let reason_started = Instant::now();
-        let nav = &mut self.nav;
-        if let Err(payload) = catch_unwind(AssertUnwindSafe(|| nav.reason())) {
-            return Err(self.fail(frame.seq, payload.as_ref()));
-        }
-        self.await_reasoning(frame.seq, started, cancel, shutdown)
-            .await?;
-        ingested.reason_ms = reason_started.elapsed().as_secs_f64() * 1000.0;
-        let nav = &mut self.nav;
-        let decision = match catch_unwind(AssertUnwindSafe(|| nav.conclude(ingested))) {
-            Ok(d) => crate::contract::decision(d),
-            Err(payload) => return Err(self.fail(frame.seq, payload.as_ref())),
-        };
-        let position = frame.pose.position();
-        let place = AgentPlace {
-            position: [position.x, position.y, position.z].map(f64::from),
-            heading_rad: f64::from(frame.pose.yaw_rad()),
-        };
-        Ok((decision, place))
-    }
-
     /// Makes an acknowledged decision visible: `last`, the session info, metrics, the
-    /// history, and (when `live`) the event stream.
-    fn publish(&mut self, decision: Arc<Decision>, place: AgentPlace, live: bool) {
+    /// history, the snapshots readers answer from (from `views`, the navigator's views
+    /// right after this decision; `None` when they could not be built), and (when `live`)
+    /// the event stream.
+    fn publish(
+        &mut self,
+        decision: Arc<Decision>,
+        place: AgentPlace,
+        live: bool,
+        views: Option<Views>,
+    ) {
         if live {
             self.metrics
                 .frames
@@ -534,10 +419,20 @@ impl Actor {
         let now = unix_now_s();
         let (step, mode, seq) = (decision.step, decision.mode, decision.seq);
         let outcome = outcome_of(&decision, self.spec.options.max_steps);
-        let (chains_run, cache_hits) = self.nav.reasoning_counts();
-        let uncached = self.nav.uncached_protocol_requests();
+        let (chains_run, cache_hits, uncached, provisional, version, (nodes, edges)) = {
+            let nav = self.nav();
+            let (chains_run, cache_hits) = nav.reasoning_counts();
+            (
+                chains_run,
+                cache_hits,
+                nav.uncached_protocol_requests(),
+                nav.provisional_scores_in_use(),
+                nav.graph_version(),
+                nav.graph_size(),
+            )
+        };
         if let Some(r) = &self.llm {
-            r.count_deadline_stand_ins(self.nav.provisional_scores_in_use());
+            r.count_deadline_stand_ins(provisional);
         }
         let llm = self
             .llm
@@ -570,23 +465,35 @@ impl Actor {
             }
         });
         // The snapshot first: a client that reads this decision's graph version finds it.
-        let version = self.nav.graph_version();
+        let (graph, sketch) = match views {
+            Some(Views {
+                version: built_at,
+                graph,
+                sketch,
+                map,
+            }) => {
+                if let Some((at, image)) = map {
+                    self.history.record_map(&self.id, at, image);
+                }
+                (self.cache_graph(built_at, graph), sketch)
+            }
+            None => (None, None),
+        };
         let graph_changed = version != self.graph_version;
         if graph_changed {
             self.graph_version = version;
-            self.snapshot_graph();
-        }
-        if self.history.wants_map(&self.id, step) {
-            self.snapshot_map(step);
+            if let Some(g) = &graph {
+                self.history.record_graph(&self.id, g.clone());
+            }
         }
         self.history
             .record_decision(&self.id, now, version, place, decision.clone());
+        self.publish_reads(graph, sketch);
         if !live {
             return;
         }
         let _ = self.events.send(SessionEvent::Decision(decision.clone()));
         if graph_changed {
-            let (nodes, edges) = self.nav.graph_size();
             let _ = self.events.send(SessionEvent::Graph {
                 version,
                 nodes,

@@ -16,5 +16,7 @@ pub use actor::unix_now_s;
 pub use actor::{ReasoningStats, SessionEvent, SessionInfo, SessionState};
 pub use error::SessionError;
 pub use history::{HistoryConfig, HistoryStore, MemoryHistory};
-pub use registry::{Admission, CreateError, Creator, FrameError, Registry, SessionHandle};
+pub use registry::{
+    Admission, CreateError, Creator, FrameError, Registry, SessionHandle, SubmitError,
+};
 pub use spec::{CreateSessionRequest, SessionSpec, SpecError};

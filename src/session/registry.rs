@@ -5,6 +5,7 @@
 //! graph and map come from the snapshots each actor publishes ([`super::reads`]), never
 //! through its mailbox.
 
+mod decode;
 mod lookups;
 mod restore;
 mod seats;
@@ -14,20 +15,22 @@ use super::error::SessionError;
 use super::history::{GraphLookupError, HistoryStore, MapSnapshot, MemoryHistory};
 use super::reads::{PublishedMap, Reads};
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
+use crate::compute::ComputePool;
 use crate::config::Config;
 use crate::llm::LlmPool;
 use crate::llm::LlmReasoner;
 use crate::metrics::{Metrics, OutcomeLabels};
 use crate::storage::{SessionRecord, Storage, StoredFrame};
 use dashmap::DashMap;
+use decode::{compute_failed, decode};
 use seats::{Seat, SeatLimits, Seats};
 use sgnav_client::wire::Decision;
 use sgnav_core::navigation::Navigator;
-use sgnav_core::perception::{self, Limits, PerceptionError, RawFrame};
+use sgnav_core::perception::{Frame, Limits, PerceptionError, RawFrame};
 use sgnav_core::reasoning::{EmbeddedReasoner, Reasoner};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
@@ -80,6 +83,13 @@ pub struct Admission {
     _permit: tokio::sync::OwnedSemaphorePermit,
 }
 
+impl Admission {
+    /// The admitted session's id: the key its compute jobs take turns under.
+    pub fn session_id(&self) -> Arc<str> {
+        self.handle.id.clone()
+    }
+}
+
 /// Why a frame was not turned into a decision.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
@@ -90,6 +100,17 @@ pub enum FrameError {
     /// The store keeps `seq` as a signed 64-bit integer.
     #[error("seq {0} is above the largest the store keeps (2^63 - 1)")]
     SeqOutOfRange(u64),
+    /// Decoding panicked or the compute pool stopped: a bug, not the client's input.
+    #[error("{0}")]
+    Internal(String),
+}
+
+/// Why a frame given to [`Registry::submit_parsed`] was not turned into a decision: its
+/// parser's own error, or the frame's.
+#[derive(Debug)]
+pub enum SubmitError<E> {
+    Parse(E),
+    Frame(FrameError),
 }
 
 /// Who creates a session, and their key's limits (all `None` with authentication off).
@@ -148,6 +169,8 @@ pub struct Registry {
     restoring: tokio::sync::Mutex<()>,
     /// Places held by live sessions, in all and per owner (exact limits).
     seats: Arc<Seats>,
+    /// Where every session's per-frame work runs, off the async workers.
+    compute: ComputePool,
 }
 
 impl Registry {
@@ -168,7 +191,10 @@ impl Registry {
             max_image_pixels: cfg.perception.max_image_pixels,
         };
         let history: Arc<dyn HistoryStore> = Arc::new(MemoryHistory::new(cfg.history.clone()));
+        let compute = ComputePool::start(cfg.compute.threads, metrics.compute.clone())
+            .map_err(|e| anyhow::anyhow!("starting the compute threads: {e}"))?;
         Ok(Arc::new(Self {
+            compute,
             history,
             storage,
             restoring: tokio::sync::Mutex::new(()),
@@ -366,7 +392,8 @@ impl Registry {
         let actor = Actor {
             id: id.clone(),
             spec: spec.clone(),
-            nav,
+            nav: Arc::new(std::sync::Mutex::new(nav)),
+            compute: self.compute.clone(),
             llm,
             sync_timeout: Duration::from_millis(self.cfg.llm.sync_timeout_ms),
             decision_deadline: Duration::from_millis(self.cfg.llm.decision_deadline_ms),
@@ -490,7 +517,7 @@ impl Registry {
     pub async fn submit_frame(
         self: &Arc<Self>,
         id: &str,
-        raw: &RawFrame,
+        raw: RawFrame,
     ) -> Result<Arc<Decision>, FrameError> {
         self.load(id).await?;
         let admission = self.admit(id)?;
@@ -498,42 +525,65 @@ impl Registry {
     }
 
     /// Validates and decodes `raw` against the session's camera, then queues it for the
-    /// actor; the admission is released when the decision is back. A frame admitted before
-    /// draining began but whose body arrived after is refused as draining too: nothing of
-    /// it has started, and only frames already queued for an actor are in flight.
+    /// actor; the admission is released when the decision is back.
     pub async fn submit_admitted(
         &self,
         admission: Admission,
-        raw: &RawFrame,
+        raw: RawFrame,
     ) -> Result<Arc<Decision>, FrameError> {
+        let parsed = self
+            .submit_parsed(admission, move || Ok::<_, std::convert::Infallible>(raw))
+            .await;
+        parsed.map_err(|e| match e {
+            SubmitError::Parse(never) => match never {},
+            SubmitError::Frame(e) => e,
+        })
+    }
+
+    /// Parses a frame with `parse` (its body, say), validates and decodes it against the
+    /// session's camera, all in one job on the compute pool in the session's turn, then
+    /// queues it for the actor; the admission is released when the decision is back. A
+    /// frame admitted before draining began but whose body arrived after is refused as
+    /// draining too: nothing of it has started, and only frames already queued for an
+    /// actor are in flight.
+    pub async fn submit_parsed<E, P>(
+        &self,
+        admission: Admission,
+        parse: P,
+    ) -> Result<Arc<Decision>, SubmitError<E>>
+    where
+        E: Send + 'static,
+        P: FnOnce() -> Result<RawFrame, E> + Send + 'static,
+    {
         if self.is_draining() {
-            return Err(SessionError::Draining.into());
+            return Err(SubmitError::Frame(SessionError::Draining.into()));
         }
         let handle = &admission.handle;
         let id = handle.id.as_ref();
-        {
-            let info = handle.info.borrow();
-            if let Some(last) = info.last_seq
-                && raw.seq < last
-            {
-                return Err(SessionError::StaleSequence { seq: raw.seq, last }.into());
-            }
-        }
-        let started = Instant::now();
-        let frame = perception::decode_frame(raw, &handle.spec.intrinsics(), &self.limits)?;
-        let frame_pb = match &self.storage {
-            Some(_) => {
-                if i64::try_from(raw.seq).is_err() {
-                    return Err(FrameError::SeqOutOfRange(raw.seq));
-                }
-                Some(
-                    crate::storage::encode_frame(raw)
-                        .map_err(|e| SessionError::Storage(e.to_string()))?,
-                )
-            }
-            None => None,
-        };
-        let decode_ms = started.elapsed().as_secs_f64() * 1000.0;
+        let info = handle.info.clone();
+        let camera = handle.spec.intrinsics();
+        let limits = self.limits;
+        let keep = self.storage.is_some();
+        let decoded = self
+            .compute
+            .run(&handle.id, move || {
+                let raw = parse().map_err(SubmitError::Parse)?;
+                decode(&raw, &camera, &limits, keep, &info).map_err(SubmitError::Frame)
+            })
+            .await
+            .map_err(|e| SubmitError::Frame(compute_failed(id, "decoding a frame", e)))??;
+        self.queue(handle, decoded)
+            .await
+            .map_err(SubmitError::Frame)
+    }
+
+    /// Hands a decoded frame to its actor and waits for the decision.
+    async fn queue(
+        &self,
+        handle: &SessionHandle,
+        (frame, frame_pb, decode_ms): (Frame, Option<Vec<u8>>, f64),
+    ) -> Result<Arc<Decision>, FrameError> {
+        let id = handle.id.as_ref();
         self.metrics.observe_stage("decode", decode_ms);
         let (reply, answer) = oneshot::channel();
         let cmd = Command::Frame {

@@ -14,7 +14,7 @@ pub const FAULT_INJECTION_PANIC_LABEL: &str = "__sgnav_fault_injection_panic__";
 pub const FAULT_INJECTION_STALL_LABEL: &str = "__sgnav_fault_injection_stall__";
 pub const FAULT_INJECTION_STALL_MS: u64 = 400;
 
-/// Stalls the calling (actor) thread when `frame` carries the stall label; true when it
+/// Stalls the calling (compute) thread when `frame` carries the stall label; true when it
 /// carries the panic label.
 pub(super) fn apply(frame: &Frame) -> bool {
     let has = |label: &str| frame.detections.iter().any(|d| d.label == label);

@@ -1,5 +1,6 @@
 //! Restoring a session from the store: its stored frames run through the actor's own
-//! pipeline, in order, before it takes any request.
+//! pipeline (decoded and stepped on the compute pool), in order, before it takes any
+//! request.
 
 use super::{Actor, SessionState};
 use sgnav_client::wire::Decision;
@@ -31,22 +32,34 @@ impl Actor {
         let mut diverged = 0u64;
         let count = frames.len();
         for stored in frames {
-            let decoded = stored
-                .raw_frame()
-                .map_err(|e| e.to_string())
-                .and_then(|raw| {
-                    sgnav_core::perception::decode_frame(&raw, &intrinsics, &self.limits)
+            let seq = stored.seq;
+            let limits = self.limits;
+            let decoded = self
+                .compute
+                .run(&self.id, move || {
+                    let frame = stored
+                        .raw_frame()
                         .map_err(|e| e.to_string())
-                });
-            let stored_decision = stored.decision().map_err(|e| e.to_string());
-            let (frame, stored_decision) = match (decoded, stored_decision) {
-                (Ok(f), Ok(d)) => (f, d),
-                (Err(e), _) | (_, Err(e)) => {
-                    self.fail_restore(stored.seq, &e);
+                        .and_then(|raw| {
+                            sgnav_core::perception::decode_frame(&raw, &intrinsics, &limits)
+                                .map_err(|e| e.to_string())
+                        })?;
+                    let decision = stored.decision().map_err(|e| e.to_string())?;
+                    Ok::<_, String>((Box::new(frame), decision))
+                })
+                .await;
+            let (frame, stored_decision) = match decoded {
+                Ok(Ok(decoded)) => decoded,
+                Ok(Err(e)) => {
+                    self.fail_restore(seq, &e);
+                    return;
+                }
+                Err(e) => {
+                    self.fail_compute(seq, e);
                     return;
                 }
             };
-            let Ok((computed, place)) = self.compute(&frame, cancel, shutdown).await else {
+            let Ok((computed, place, views)) = self.compute(frame, cancel, shutdown).await else {
                 // `compute` marked the session failed.
                 return;
             };
@@ -55,12 +68,17 @@ impl Actor {
                 if diverged == 1 {
                     tracing::warn!(
                         session_id = %self.id,
-                        seq = stored.seq,
+                        seq,
                         "restored session: the replayed decision differs from the stored one"
                     );
                 }
             }
-            self.publish(Arc::new(stored_decision.decision), place, false);
+            self.publish(
+                Arc::new(stored_decision.decision),
+                place,
+                false,
+                Some(views),
+            );
             tokio::task::yield_now().await;
         }
         self.metrics.restored_sessions.inc();
