@@ -9,10 +9,13 @@
 //! wide are merged again, and regions too small to be rooms join their best-connected
 //! neighbour. Only the explored part of the grid is processed.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 
 use super::config::RoomConfig;
 use crate::mapping::{Cell, CellRect, GridGeometry, OccupancyGrid};
+use merge::merge_regions;
+
+mod merge;
 
 /// Below this many cells of a room near a wall, its wall direction is not trusted and the
 /// map axes are used instead.
@@ -343,115 +346,6 @@ fn distance_transform(free: &Pad<bool>) -> Pad<f32> {
         }
     }
     d
-}
-
-/// Maps each region label (index) to its final label: 0 for dropped, else the root region.
-/// Regions touching along more than `merge_contact_m` merge; then regions smaller than a room
-/// join the neighbour they share the longest boundary with, smallest first.
-fn merge_regions(label: &Pad<u32>, regions: u32, cfg: &RoomConfig, cell_m: f32) -> Vec<u32> {
-    let n = regions as usize + 1;
-    let mut area = vec![0usize; n];
-    let mut contact: BTreeMap<(u32, u32), usize> = BTreeMap::new();
-    for (_, _, i) in label.interior() {
-        let a = label.get(i);
-        if a == 0 {
-            continue;
-        }
-        if let Some(slot) = area.get_mut(a as usize) {
-            *slot += 1;
-        }
-        for j in [i.wrapping_add(1), i.wrapping_add(label.pw)] {
-            let b = label.get(j);
-            if b > 0 && b != a {
-                *contact.entry((a.min(b), a.max(b))).or_default() += 1;
-            }
-        }
-    }
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn root(parent: &[u32], mut i: u32) -> u32 {
-        while let Some(&p) = parent.get(i as usize) {
-            if p == i {
-                break;
-            }
-            i = p;
-        }
-        i
-    }
-    // Unions keep the smaller label as root, merging areas and contacts into it.
-    let unite = |parent: &mut Vec<u32>,
-                 area: &mut Vec<usize>,
-                 contact: &mut BTreeMap<(u32, u32), usize>,
-                 a: u32,
-                 b: u32| {
-        let (ra, rb) = (root(parent, a), root(parent, b));
-        if ra == rb {
-            return;
-        }
-        let (keep, gone) = (ra.min(rb), ra.max(rb));
-        if let Some(slot) = parent.get_mut(gone as usize) {
-            *slot = keep;
-        }
-        let moved = area.get(gone as usize).copied().unwrap_or(0);
-        if let Some(slot) = area.get_mut(keep as usize) {
-            *slot += moved;
-        }
-        let old: Vec<((u32, u32), usize)> = contact
-            .iter()
-            .filter(|((p, q), _)| *p == gone || *q == gone)
-            .map(|(k, v)| (*k, *v))
-            .collect();
-        for ((p, q), v) in old {
-            contact.remove(&(p, q));
-            let other = if p == gone { q } else { p };
-            if other != keep {
-                *contact
-                    .entry((keep.min(other), keep.max(other)))
-                    .or_default() += v;
-            }
-        }
-        contact.remove(&(keep.min(gone), keep.max(gone)));
-    };
-    let wide = (cfg.merge_contact_m / cell_m).ceil() as usize;
-    loop {
-        let next = contact.iter().find(|(_, v)| **v > wide).map(|(k, _)| *k);
-        let Some((a, b)) = next else { break };
-        unite(&mut parent, &mut area, &mut contact, a, b);
-    }
-    let min_cells = (cfg.min_room_area_m2 / (cell_m * cell_m)).ceil() as usize;
-    let mut dropped = vec![false; n];
-    loop {
-        let small = (1..n as u32)
-            .filter(|&r| root(&parent, r) == r && !dropped.get(r as usize).copied().unwrap_or(true))
-            .filter(|&r| area.get(r as usize).copied().unwrap_or(0) < min_cells)
-            .min_by_key(|&r| (area.get(r as usize).copied().unwrap_or(0), r));
-        let Some(r) = small else { break };
-        let best = contact
-            .iter()
-            .filter(|((p, q), _)| *p == r || *q == r)
-            .map(|((p, q), v)| (*v, if *p == r { *q } else { *p }))
-            .max_by(|a, b| a.0.cmp(&b.0).then(b.1.cmp(&a.1)));
-        match best {
-            Some((_, other)) => unite(&mut parent, &mut area, &mut contact, r, other),
-            None => {
-                if let Some(slot) = dropped.get_mut(r as usize) {
-                    *slot = true;
-                }
-            }
-        }
-    }
-    (0..n as u32)
-        .map(|i| {
-            if i == 0 {
-                return 0;
-            }
-            let r = root(&parent, i);
-            if dropped.get(r as usize).copied().unwrap_or(true) {
-                0
-            } else {
-                r
-            }
-        })
-        .collect()
 }
 
 #[allow(clippy::too_many_arguments)]

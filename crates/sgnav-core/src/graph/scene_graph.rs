@@ -14,15 +14,16 @@ use super::GraphError;
 use super::config::GraphConfig;
 use super::edges::{AppliedRelations, Context, EdgeStore, RelationBatch, candidate_pairs};
 use super::groups::{Group, assign_ids, group_members};
-use super::objects::{ObjectStore, ObjectTrack, ObjectView, Observation};
+use super::objects::{ObjectStore, ObjectTrack, Observation};
 use super::room_labels::{RoomLabel, RoomQuestion};
 use super::rooms::{RoomMap, RoomRegion, segment_rooms};
-use super::subgraph::{Subgraph, subgraphs_of};
 use super::types::Provenance;
 use super::vocab::{LabelKind, Vocabulary};
 use crate::geom::Intrinsics;
 use crate::mapping::OccupancyGrid;
 use crate::perception::{Frame, lift_detection};
+
+mod views;
 
 /// Lifted points of a room detection kept as votes; a room-type detection spans a whole
 /// view, so a few points say where it looked.
@@ -383,74 +384,6 @@ impl OnlineGraph {
     /// The label objects carry for `label` (synonyms folded), to match a goal against them.
     pub fn canonical_label(&self, label: &str) -> String {
         self.vocab.canonical(label)
-    }
-
-    /// Confirmed objects, in id order.
-    pub fn objects(&self) -> Vec<ObjectView> {
-        self.objects
-            .confirmed()
-            .map(|t| {
-                t.view(
-                    self.room_of.get(&t.id).copied(),
-                    self.group_of.get(&t.id).copied(),
-                )
-            })
-            .collect()
-    }
-
-    /// Objects seen but not (yet) confirmed: candidates a navigator may look at again, never
-    /// part of the graph.
-    pub fn unconfirmed_objects(&self) -> Vec<ObjectView> {
-        self.objects
-            .unconfirmed()
-            .map(|t| t.view(None, None))
-            .collect()
-    }
-
-    pub fn rooms(&self) -> Vec<RoomView> {
-        let Some(map) = &self.rooms else {
-            return Vec::new();
-        };
-        map.rooms()
-            .iter()
-            .map(|r| {
-                let label = self.room_labels.get(&r.id);
-                RoomView {
-                    region: r.clone(),
-                    node_id: room_node_id(r.id),
-                    label: label.map_or_else(|| UNTYPED_ROOM.to_string(), |l| l.label.clone()),
-                    confidence: label.map_or(0.0, |l| l.confidence),
-                    objects: self.objects_in_room(r.id),
-                }
-            })
-            .collect()
-    }
-
-    pub fn stats(&self) -> GraphStats {
-        let rooms = self.rooms.as_ref().map_or(0, |m| m.rooms().len());
-        let objects = self.objects.confirmed().count();
-        let affiliations = self.affiliation_edges().len();
-        GraphStats {
-            nodes: objects + self.groups.len() + rooms,
-            edges: affiliations + self.edges.edge_count(),
-            objects,
-            unconfirmed_objects: self.objects.len() - objects,
-            groups: self.groups.len(),
-            rooms,
-            object_edges: self.edges.edge_count(),
-            reasoner_requests: self.edges.requests + self.room_type_requests,
-            relation_requests: self.edges.requests,
-            room_type_requests: self.room_type_requests,
-            pairs_asked: self.edges.pairs_asked,
-            pending_batches: self.edges.queued_batches(),
-            in_flight_batches: self.edges.in_flight_batches(),
-            version: self.version,
-        }
-    }
-
-    /// One subgraph per confirmed object, in id order.
-    pub fn subgraphs(&self) -> Vec<Subgraph> {
-        subgraphs_of(&self.snapshot(""))
     }
 
     /// Inserts confirmed objects from world points without rendering frames (benchmarks and

@@ -4,27 +4,25 @@
 //! and the [`explainer`](super::explainer)) and owns no logic of its own beyond the order in
 //! which they run. It is synchronous and owned by exactly one actor, so it needs no locking.
 
-use super::controller::{self, ControllerParams};
-use super::decision::{
-    Action, Decision, Explanation, FrontierInfo, Mode, Target, TargetKind, Timings,
-};
-use super::explainer::explain_frontier;
-use super::frontier_select::{FrontierSelector, TARGET_REACHED_M};
-use super::goal_tracker::{Assessment, GoalParams, GoalTracker};
+use super::controller::ControllerParams;
+use super::decision::{Decision, Mode, Timings};
+use super::frontier_select::FrontierSelector;
+use super::goal_tracker::{GoalParams, GoalTracker};
 use super::map_render::MapSketch;
 use super::mapper::{Mapper, MapperParams};
-use super::planning::{PlanningMask, approach_cell, reachable_frontiers};
 use super::policy::Policy;
 use super::stuck::look_around_actions;
 use super::visibility;
-use crate::geom::{Intrinsics, PlanarPose, wrap_angle_rad};
+use crate::geom::{Intrinsics, PlanarPose};
 use crate::graph::{GraphConfig, OnlineGraph, RelationBatch, RoomQuestion, SceneGraph};
-use crate::mapping::{self, FmmSolver, FmmWorkspace, GridSpec, IntegrateParams};
+use crate::mapping::{FmmSolver, FmmWorkspace, GridSpec, IntegrateParams};
 use crate::perception::{Frame, LiftParams};
 use crate::reasoning::Reasoner;
 use crate::reasoning::sgnav::{CotCache, SubgraphScore};
 use std::sync::Arc;
 use std::time::Instant;
+
+mod decide;
 
 /// Everything a navigator needs, resolved from the session spec and the configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -372,211 +370,6 @@ impl Navigator {
         self.uncached_protocol_requests
     }
 
-    fn finish(&mut self, reason: String) -> Decision {
-        self.done = Some(reason.clone());
-        decision(
-            Action::Stop,
-            Mode::Done,
-            Target::none(reason.clone()),
-            Vec::new(),
-            reason,
-        )
-    }
-
-    fn decide(&mut self, pose: PlanarPose) -> Decision {
-        let d = self.decide_action(pose);
-        self.with_candidate(d, pose)
-    }
-
-    fn decide_action(&mut self, pose: PlanarPose) -> Decision {
-        if let Some(reason) = &self.done {
-            let reason = reason.clone();
-            return decision(
-                Action::Stop,
-                Mode::Done,
-                Target::none(reason.clone()),
-                Vec::new(),
-                reason,
-            );
-        }
-        if self.step > u64::from(self.p.max_steps) {
-            return self.finish(format!(
-                "step budget of {} exhausted; goal not found",
-                self.p.max_steps
-            ));
-        }
-        let has_candidate = self.goals.best(pose.xy_m).is_some();
-        if self.look_around_left > 0 && !has_candidate {
-            self.look_around_left -= 1;
-            return decision(
-                Action::TurnLeft,
-                Mode::LookAround,
-                Target::none("initial 360° look-around"),
-                Vec::new(),
-                format!(
-                    "looking around before exploring ({} turns left)",
-                    self.look_around_left
-                ),
-            );
-        }
-        self.look_around_left = 0;
-        if has_candidate && let Some(d) = self.approach_goal(pose) {
-            return d;
-        }
-        self.explore(pose)
-    }
-
-    fn with_candidate(&self, mut d: Decision, pose: PlanarPose) -> Decision {
-        d.goal_candidate = self.goals.candidate_info(pose.xy_m);
-        d
-    }
-
-    /// `None` when the candidate was just given up, or nothing near it is reachable yet, and
-    /// the agent should explore instead.
-    fn approach_goal(&mut self, pose: PlanarPose) -> Option<Decision> {
-        let obj = self.goals.best(pose.xy_m)?.clone();
-        let dist_m = obj.footprint_distance_m(pose.xy_m);
-        let stop_m =
-            (self.p.success_distance_m - STOP_MARGIN_M).max(self.p.success_distance_m * 0.5);
-        let assessment = self.goals.assess(&obj, dist_m, stop_m, self.step);
-        let target = Target {
-            kind: TargetKind::Object,
-            frontier_id: None,
-            node_id: Some(obj.node_id.clone()),
-            position: Some([f64::from(obj.centroid_m[0]), f64::from(obj.centroid_m[1])]),
-            distance_m: Some(f64::from(dist_m)),
-            score: Some(f64::from(obj.confidence)),
-            reason: format!("{} seen {} times", obj.label, obj.observations),
-        };
-        match assessment {
-            Assessment::GiveUp => None,
-            Assessment::Stop { reason } => {
-                self.done = Some(reason.clone());
-                Some(decision(
-                    Action::Stop,
-                    Mode::Done,
-                    target,
-                    Vec::new(),
-                    reason,
-                ))
-            }
-            Assessment::Verify { summary } => {
-                let bearing =
-                    (obj.centroid_m[1] - pose.xy_m[1]).atan2(obj.centroid_m[0] - pose.xy_m[0]);
-                let action = if wrap_angle_rad(bearing - pose.yaw_rad) > 0.0 {
-                    Action::TurnLeft
-                } else {
-                    Action::TurnRight
-                };
-                Some(decision(action, Mode::Verify, target, Vec::new(), summary))
-            }
-            Assessment::Approach => {
-                let grid = self.mapper.grid()?;
-                let geometry = grid.geometry();
-                let source = grid.world_to_cell(pose.xy_m)?;
-                let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
-                let field = self.fmm.compute(&mask, source, None).ok()?;
-                let goal_cell = approach_cell(field, &obj, stop_m * 0.9, &geometry)?;
-                let path =
-                    mapping::plan_path(field, goal_cell, mapping::DEFAULT_WAYPOINT_SPACING_M)?;
-                // The stop test above decides arrival; the path end only says where to go.
-                let action = controller::follow(
-                    Some(grid),
-                    &self.controller(),
-                    pose,
-                    &path,
-                    Some([obj.centroid_m[0], obj.centroid_m[1]]),
-                    APPROACH_ARRIVED_M,
-                );
-                let summary = format!(
-                    "approaching {} ({} sightings, {:.1} m away)",
-                    obj.label, obj.observations, dist_m
-                );
-                Some(decision(action, Mode::Approach, target, path, summary))
-            }
-        }
-    }
-
-    fn explore(&mut self, pose: PlanarPose) -> Decision {
-        let Some(grid) = self.mapper.grid() else {
-            return self.finish("no map".to_string());
-        };
-        let Some(source) = grid.world_to_cell(pose.xy_m) else {
-            return self.finish("the agent left the map".to_string());
-        };
-        let found = mapping::find_frontiers(grid, self.p.min_frontier_cells);
-        self.frontier_centroids = found.iter().map(|f| f.centroid_m).collect();
-        let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
-        let geometry = grid.geometry();
-        let field = match self.fmm.compute(&mask, source, None) {
-            Ok(f) => f,
-            Err(e) => {
-                let reason = format!("planner failed: {e}");
-                return self.finish(reason);
-            }
-        };
-        let candidates = reachable_frontiers(&found, field, self.frontiers.blacklist(), &geometry);
-        if candidates.is_empty() {
-            let reason = format!(
-                "no reachable frontier left after exploring {:.1} m²; {} not found",
-                grid.explored_area_m2(),
-                self.p.goal_label
-            );
-            return self.finish(reason);
-        }
-        let Some((chosen, reason)) = self.frontiers.choose(&candidates, pose.xy_m, &self.scores)
-        else {
-            return self.finish("no frontier could be chosen".to_string());
-        };
-        let Some(path) =
-            mapping::plan_path(field, chosen.cell, mapping::DEFAULT_WAYPOINT_SPACING_M)
-        else {
-            self.frontiers.blacklist_unreachable(chosen.cell_m);
-            let t = Target::none("no path to the chosen frontier; it was blacklisted");
-            return decision(
-                Action::TurnLeft,
-                Mode::Explore,
-                t,
-                Vec::new(),
-                "replanning".to_string(),
-            );
-        };
-        let arrived_m = (self.p.forward_step_m * 0.8).min(TARGET_REACHED_M);
-        let action =
-            controller::follow(Some(grid), &self.controller(), pose, &path, None, arrived_m);
-        let target = Target {
-            kind: TargetKind::Frontier,
-            frontier_id: Some(chosen.id),
-            node_id: None,
-            position: Some([f64::from(chosen.cell_m[0]), f64::from(chosen.cell_m[1])]),
-            distance_m: Some(f64::from(chosen.distance_m)),
-            score: Some(self.frontiers.score(&self.scores, &candidates, &chosen)),
-            reason: reason.clone(),
-        };
-        let mut d = decision(action, Mode::Explore, target, path, reason.clone());
-        let ranked = self.frontiers.scores(&self.scores, &candidates);
-        d.frontiers = candidates
-            .iter()
-            .zip(ranked)
-            .map(|(c, score)| FrontierInfo {
-                id: c.id,
-                position: [f64::from(c.cell_m[0]), f64::from(c.cell_m[1])],
-                distance_m: f64::from(c.distance_m),
-                score,
-            })
-            .collect();
-        if self.uses_scene_graph() && !self.scores.is_empty() {
-            d.explanation = explain_frontier(
-                self.reasoner.as_ref(),
-                &self.goal_canonical,
-                reason,
-                &self.scores,
-                chosen.cell_m,
-            );
-        }
-        d
-    }
-
     pub fn graph(&self, session_id: &str) -> SceneGraph {
         self.graph.snapshot(session_id)
     }
@@ -599,39 +392,5 @@ impl Navigator {
                 rejected: &rejected,
             },
         )
-    }
-}
-
-/// A decision with no candidate, frontiers or timings filled in yet.
-fn decision(
-    action: Action,
-    mode: Mode,
-    target: Target,
-    path: Vec<[f32; 2]>,
-    summary: String,
-) -> Decision {
-    let waypoint = path
-        .get(1)
-        .or(path.first())
-        .map(|p| [f64::from(p[0]), f64::from(p[1])]);
-    Decision {
-        seq: 0,
-        step: 0,
-        action,
-        waypoint,
-        path: path
-            .iter()
-            .map(|p| [f64::from(p[0]), f64::from(p[1])])
-            .collect(),
-        mode,
-        target,
-        explanation: Explanation {
-            summary,
-            subgraphs: Vec::new(),
-        },
-        goal_candidate: None,
-        goal_rejections: Vec::new(),
-        frontiers: Vec::new(),
-        timings_ms: Timings::default(),
     }
 }
