@@ -13,10 +13,9 @@
 
 mod common;
 
-use common::world::{Robot, Room};
 use common::{
-    TestServer, camera, create_session, eventually, frame_json, frames_handed_to_actors,
-    hang_guard, until_frames_handed_to_actors,
+    TestServer, create_session, eventually, frames_handed_to_actors, hang_guard,
+    until_frames_handed_to_actors,
 };
 use futures::StreamExt;
 use serde_json::{Value, json};
@@ -28,12 +27,7 @@ use tokio::sync::oneshot;
 use tonic::codegen::http::uri::PathAndQuery;
 
 fn frame(seq: u64) -> Value {
-    frame_json(
-        seq,
-        &Robot::new([-2.0, -1.5], 0.3),
-        &Room::simple(),
-        &camera(),
-    )
+    common::room_frame(seq)
 }
 
 fn with_label(mut f: Value, label: &str) -> Value {

@@ -14,18 +14,12 @@
 
 mod common;
 
-use common::world::{Robot, Room};
-use common::{TestServer, camera, create_session, eventually, frame_json, metric};
+use common::{TestServer, create_session, eventually, metric};
 use serde_json::{Value, json};
 use sgnav::session::FAULT_INJECTION_STALL_LABEL;
 
 fn frame(seq: u64) -> Value {
-    frame_json(
-        seq,
-        &Robot::new([-2.0, -1.5], 0.3),
-        &Room::simple(),
-        &camera(),
-    )
+    common::room_frame(seq)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 1)]

@@ -164,13 +164,10 @@ impl Actor {
         cancel: CancellationToken,
         shutdown: CancellationToken,
     ) -> &'static str {
-        // The graph as it starts, in the history (and, restored, rebuilt below).
-        if let Some(views) = self.views(None).await {
-            self.graph_version = views.version;
-            let graph = self.cache_graph(views.version, views.graph);
-            if let Some(g) = graph {
-                self.history.record_graph(&self.id, g);
-            }
+        // The graph as it starts (built by the registry), in the history; a restored
+        // session's later versions are recorded as its frames are replayed below.
+        if let Some((_, g)) = &self.graph {
+            self.history.record_graph(&self.id, g.clone());
         }
         if !self.restore.is_empty() {
             self.replay_restored(&cancel, &shutdown).await;

@@ -382,9 +382,12 @@ impl Registry {
         };
         let nav = Navigator::new(params, reasoner)
             .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?;
-        // What readers see until the actor publishes: the navigator as it starts.
+        // What readers see until the actor publishes: the navigator as it starts. The
+        // actor starts with this graph as its built one, at its version.
+        let initial_graph = Arc::new(crate::contract::graph(nav.graph(&id)));
+        let initial_version = nav.graph_version();
         let (reads_tx, reads_rx) = watch::channel(Reads {
-            graph: Arc::new(crate::contract::graph(nav.graph(&id))),
+            graph: initial_graph.clone(),
             map: Arc::new(PublishedMap::new(nav.map_sketch())),
             failed: None,
         });
@@ -404,8 +407,8 @@ impl Registry {
             fault_injection: self.cfg.session.fault_injection,
             last: None,
             failed: None,
-            graph_version: 0,
-            graph: None,
+            graph_version: initial_version,
+            graph: Some((initial_version, initial_graph)),
             reads: reads_tx,
             history: self.history.clone(),
             storage: self.storage.clone(),

@@ -156,6 +156,16 @@ pub fn detections(room: &Room, view: &View, k: &Intrinsics) -> Vec<Value> {
     out
 }
 
+/// Frame `seq` of a robot standing in the simple room, the frame most actor tests send.
+pub fn room_frame(seq: u64) -> Value {
+    frame_json(
+        seq,
+        &Robot::new([-2.0, -1.5], 0.3),
+        &Room::simple(),
+        &camera(),
+    )
+}
+
 pub fn frame_json(seq: u64, robot: &Robot, room: &Room, k: &Intrinsics) -> Value {
     let pose = robot.pose();
     let view = room.render(k, &pose);
