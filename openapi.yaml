@@ -29,7 +29,10 @@ info:
     quota-exceeded (429, Retry-After: the key's live sessions or frame rate),
     session-failed (500), internal (500), draining (503),
     storage-unavailable (503, Retry-After: the session store did not take the record; nothing
-    was acknowledged, so re-sending the same request is safe).
+    was acknowledged, so re-sending the same request is safe), session-owned-elsewhere
+    (503, Retry-After: in a cluster another node owns the session; nothing was done, so
+    re-sending is safe, and this node takes the session over once that node's lease runs
+    out).
   license:
     name: Apache-2.0
 security:

@@ -49,11 +49,25 @@ bash scripts/test_api_fuzz.sh
 # checked to hold none of them.
 bash scripts/check_release_build.sh
 
+# deploy/ without a cluster or Docker: hadolint, the Kubernetes manifests rendered with
+# kustomize and validated against pinned Kubernetes schemas (PyPI kubernetes-validate),
+# both HAProxy configs with `haproxy -c`, and the bare-metal config routing by session id.
+bash scripts/check_deploy.sh
+
 # The storage tests' PostgreSQL (tests/storage.rs): Debian's package, a throwaway cluster
 # on a free loopback port, stopped on exit. SGNAV_REQUIRE_POSTGRES makes those tests fail
 # instead of skipping if it is missing.
 source scripts/postgres.sh
 trap sgnav_postgres_stop EXIT
 export SGNAV_REQUIRE_POSTGRES=1
+
+# The failover test's proxy (tests/failover.rs): Debian's HAProxy, started by the test with
+# deploy/haproxy/haproxy.cfg. SGNAV_REQUIRE_HAPROXY makes the test fail instead of skipping
+# if it is missing.
+if ! command -v haproxy >/dev/null 2>&1 && [ ! -x /usr/sbin/haproxy ]; then
+  apt-get update
+  DEBIAN_FRONTEND=noninteractive apt-get install -y haproxy
+fi
+export SGNAV_REQUIRE_HAPROXY=1
 
 cargo test --locked --workspace --all-targets

@@ -10,94 +10,17 @@
 
 mod common;
 
+use common::store::{
+    Streamer, comparable, create_sessions, drive_range, drive_through_faults, free_port, post,
+    postgres_url, reference_run, session_id, spawn_node, sqlite_url, wait_ready,
+};
 use common::world::{Robot, Room};
-use common::{TestServer, bed_session_body, camera, frame_json, open_session};
+use common::{TestServer, bed_session_body, camera, frame_json};
 use rand::{Rng, SeedableRng};
 use serde_json::Value;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
-
-/// A fresh SQLite URL in the temp directory, unique to this test process and `name`.
-fn sqlite_url(name: &str) -> (String, PathBuf) {
-    let dir = std::env::temp_dir().join(format!("sgnav-storage-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let path = dir.join("sgnav.db");
-    (format!("sqlite://{}", path.display()), dir)
-}
-
-/// Opens a session with `body` and returns its id.
-async fn session_id(client: &reqwest::Client, server: &TestServer, body: &Value) -> String {
-    open_session(client, server, body).await["session_id"]
-        .as_str()
-        .expect("id")
-        .to_string()
-}
-
-/// The decision without what no replay reproduces (its timings).
-fn comparable(mut d: Value) -> Value {
-    if let Some(o) = d.as_object_mut() {
-        o.remove("timings_ms");
-    }
-    d
-}
-
-async fn post(
-    client: &reqwest::Client,
-    server: &TestServer,
-    id: &str,
-    body: &Value,
-) -> (u16, String) {
-    let resp = client
-        .post(server.url(&format!("/v1/sessions/{id}/frames")))
-        .json(body)
-        .send()
-        .await
-        .expect("post frame");
-    let status = resp.status().as_u16();
-    (status, resp.text().await.expect("body"))
-}
-
-/// Drives `robot` for frames `from..to` (closed loop), returning each decision's body.
-async fn drive_range(
-    client: &reqwest::Client,
-    server: &TestServer,
-    id: &str,
-    room: &Room,
-    robot: &mut Robot,
-    from: u64,
-    to: u64,
-) -> Vec<String> {
-    let mut out = Vec::new();
-    for seq in from..to {
-        let body = frame_json(seq, robot, room, &camera());
-        let (status, text) = post(client, server, id, &body).await;
-        assert_eq!(status, 200, "frame {seq}: {text}");
-        let d: Value = serde_json::from_str(&text).expect("decision json");
-        robot.apply(d["action"].as_str().expect("action"), room);
-        out.push(text);
-    }
-    out
-}
-
-/// The PostgreSQL the test command started (`scripts/postgres.sh`), if any. Without it the
-/// PostgreSQL cases are skipped with a note, unless `SGNAV_REQUIRE_POSTGRES` is set (the
-/// test command sets it, so there they cannot be skipped).
-fn postgres_url() -> Option<String> {
-    match std::env::var("SGNAV_TEST_POSTGRES_URL") {
-        Ok(url) if !url.is_empty() => Some(url),
-        _ => {
-            assert!(
-                std::env::var_os("SGNAV_REQUIRE_POSTGRES").is_none(),
-                "SGNAV_REQUIRE_POSTGRES is set but SGNAV_TEST_POSTGRES_URL is not"
-            );
-            eprintln!("SGNAV_TEST_POSTGRES_URL not set: PostgreSQL case skipped");
-            None
-        }
-    }
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_restart_restores_the_session_and_a_resent_frame_gets_the_same_bytes() {
@@ -119,12 +42,7 @@ async fn restart_case(url: String) {
     let body = bed_session_body("sgnav", 200);
     let start = || Robot::new([1.0, 1.0], 0.3);
 
-    // Reference: the same frames, memory only, never interrupted.
-    let reference = TestServer::start(|_| {}).await;
-    let ref_id = session_id(&client, &reference, &body).await;
-    let mut robot = start();
-    let ref_run = drive_range(&client, &reference, &ref_id, &room, &mut robot, 0, 24).await;
-    reference.stop().await.expect("stop reference");
+    let ref_run = reference_run(&client, &body, &room, start(), 24).await;
 
     let with_store = |url: String| move |c: &mut sgnav::config::Config| c.storage.url = url;
     let first = TestServer::start(with_store(url.clone())).await;
@@ -228,40 +146,6 @@ async fn restart_case(url: String) {
     third.stop().await.expect("stop third");
 }
 
-/// The server binary, started on `port` with the store at `url`.
-fn spawn_server(port: u16, url: &str) -> tokio::process::Child {
-    tokio::process::Command::new(env!("CARGO_BIN_EXE_sgnav"))
-        .args(["serve", "--listen", &format!("127.0.0.1:{port}")])
-        .env("SGNAV__STORAGE__URL", url)
-        .env("SGNAV__LOG__FILTER", "warn")
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .kill_on_drop(true)
-        .spawn()
-        .expect("spawn sgnav")
-}
-
-/// Waits until the server answers `/healthz` (bounded: the binary starts in well under the
-/// bound on any machine this runs on).
-async fn wait_ready(client: &reqwest::Client, base: &str) {
-    for _ in 0..600 {
-        if let Ok(r) = client.get(format!("{base}/healthz")).send().await
-            && r.status().is_success()
-        {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(25)).await;
-    }
-    panic!("the server did not become ready");
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("free port")
-}
-
 const CRASH_SESSIONS: usize = 20;
 const CRASH_FRAMES: u64 = 24;
 const MIN_KILLS: usize = 20;
@@ -272,9 +156,7 @@ fn crash_robot(i: usize) -> Robot {
     Robot::new([x, y], 0.4 * i as f32)
 }
 
-/// One robot against a server that may vanish at any moment: a frame is re-sent until it
-/// is answered 200 (connection errors and 503 are retried), and the robot moves only on an
-/// acknowledged decision.
+/// One crash-test robot: see [`drive_through_faults`].
 async fn crash_client(
     base: String,
     id: String,
@@ -282,50 +164,19 @@ async fn crash_client(
     room: Room,
     acks: Arc<AtomicU64>,
 ) -> Vec<String> {
-    let client = reqwest::Client::builder()
-        .timeout(Duration::from_secs(20))
-        .build()
-        .expect("client");
-    let mut robot = crash_robot(i);
-    let mut out = Vec::new();
-    for seq in 0..CRASH_FRAMES {
-        let body = frame_json(seq, &robot, &room, &camera());
-        let mut attempts = 0;
-        let text = loop {
-            attempts += 1;
-            assert!(
-                attempts < 2000,
-                "session {i} frame {seq}: no answer after many retries"
-            );
-            match client
-                .post(format!("{base}/v1/sessions/{id}/frames"))
-                .json(&body)
-                .send()
-                .await
-            {
-                Ok(r) if r.status() == 200 => match r.text().await {
-                    Ok(t) => break t,
-                    Err(_) => continue,
-                },
-                Ok(r) if r.status() == 503 || r.status() == 429 => {}
-                Ok(r) => {
-                    let status = r.status();
-                    panic!(
-                        "session {i} frame {seq}: {status} {}",
-                        r.text().await.unwrap_or_default()
-                    );
-                }
-                Err(_) => {}
-            }
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        };
-        let d: Value = serde_json::from_str(&text).expect("decision json");
-        assert_eq!(d["seq"], seq);
-        robot.apply(d["action"].as_str().expect("action"), &room);
-        out.push(text);
-        acks.fetch_add(1, Ordering::SeqCst);
-    }
-    out
+    drive_through_faults(
+        Streamer {
+            base,
+            id,
+            i,
+            room,
+            frames: CRASH_FRAMES,
+            timeout: Duration::from_secs(20),
+            acks,
+        },
+        crash_robot(i),
+    )
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -359,20 +210,9 @@ async fn crash_case(url: String) {
 
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
-    let mut server = spawn_server(port, &url);
+    let mut server = spawn_node(port, &url, &[]);
     wait_ready(&client, &base).await;
-    let mut ids = Vec::new();
-    for _ in 0..CRASH_SESSIONS {
-        let resp = client
-            .post(format!("{base}/v1/sessions"))
-            .json(&body)
-            .send()
-            .await
-            .expect("create");
-        assert_eq!(resp.status(), 201);
-        let v: Value = resp.json().await.expect("json");
-        ids.push(v["session_id"].as_str().expect("id").to_string());
-    }
+    let ids = create_sessions(&client, &base, &body, CRASH_SESSIONS).await;
     let acks = Arc::new(AtomicU64::new(0));
     let clients: Vec<_> = ids
         .iter()
@@ -405,7 +245,7 @@ async fn crash_case(url: String) {
         server.start_kill().expect("SIGKILL");
         let _ = server.wait().await;
         kills += 1;
-        server = spawn_server(port, &url);
+        server = spawn_node(port, &url, &[]);
         wait_ready(&client, &base).await;
     }
     let streaming_kills = kills;
@@ -419,7 +259,7 @@ async fn crash_case(url: String) {
         server.start_kill().expect("SIGKILL");
         let _ = server.wait().await;
         kills += 1;
-        server = spawn_server(port, &url);
+        server = spawn_node(port, &url, &[]);
         wait_ready(&client, &base).await;
         let id = &ids[kills % ids.len()];
         let info: Value = client

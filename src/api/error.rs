@@ -52,6 +52,10 @@ pub enum ApiError {
     Draining,
     #[error("{0}")]
     StorageUnavailable(String),
+    /// Another node of the cluster owns the session; the proxy routes the retry there, or
+    /// this node takes it over once the owner's lease runs out.
+    #[error("{detail}")]
+    OwnedElsewhere { detail: String, retry_after_s: u32 },
     #[error("{0}")]
     SessionFailed(String),
     #[error("{0}")]
@@ -76,7 +80,9 @@ impl ApiError {
             Self::SessionBusy { .. }
             | Self::TooManySessions { .. }
             | Self::QuotaExceeded { .. } => StatusCode::TOO_MANY_REQUESTS,
-            Self::Draining | Self::StorageUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            Self::Draining | Self::StorageUnavailable(_) | Self::OwnedElsewhere { .. } => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             Self::SessionFailed(_) | Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -100,6 +106,7 @@ impl ApiError {
             Self::QuotaExceeded { .. } => "quota-exceeded",
             Self::Draining => "draining",
             Self::StorageUnavailable(_) => "storage-unavailable",
+            Self::OwnedElsewhere { .. } => "session-owned-elsewhere",
             Self::SessionFailed(_) => "session-failed",
             Self::Internal(_) => "internal",
         }
@@ -123,6 +130,7 @@ impl ApiError {
             Self::QuotaExceeded { .. } => "Quota exceeded",
             Self::Draining => "Server draining",
             Self::StorageUnavailable(_) => "Storage unavailable",
+            Self::OwnedElsewhere { .. } => "Session owned by another node",
             Self::SessionFailed(_) => "Session failed",
             Self::Internal(_) => "Internal error",
         }
@@ -144,7 +152,9 @@ impl ApiError {
             Self::SessionBusy { .. }
             | Self::TooManySessions { .. }
             | Self::QuotaExceeded { .. } => Code::ResourceExhausted,
-            Self::Draining | Self::StorageUnavailable(_) => Code::Unavailable,
+            Self::Draining | Self::StorageUnavailable(_) | Self::OwnedElsewhere { .. } => {
+                Code::Unavailable
+            }
             Self::SessionFailed(_) | Self::Internal(_) => Code::Internal,
         }
     }
@@ -162,7 +172,8 @@ impl ApiError {
         match self {
             Self::SessionBusy { retry_after_s, .. }
             | Self::TooManySessions { retry_after_s, .. }
-            | Self::QuotaExceeded { retry_after_s, .. } => Some(*retry_after_s),
+            | Self::QuotaExceeded { retry_after_s, .. }
+            | Self::OwnedElsewhere { retry_after_s, .. } => Some(*retry_after_s),
             Self::Draining | Self::StorageUnavailable(_) => Some(1),
             _ => None,
         }
@@ -218,6 +229,10 @@ impl ApiError {
             SessionError::Draining => Self::Draining,
             SessionError::Storage(_) => Self::StorageUnavailable(e.to_string()),
             SessionError::SnapshotGone(_) => Self::SnapshotGone(e.to_string()),
+            SessionError::OwnedElsewhere { retry_after_s, .. } => Self::OwnedElsewhere {
+                detail: e.to_string(),
+                retry_after_s,
+            },
         }
     }
 

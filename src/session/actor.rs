@@ -21,7 +21,7 @@ use super::reads::Reads;
 use super::spec::SessionSpec;
 use crate::compute::ComputePool;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
-use crate::storage::{FrameRecord, Storage, StoredFrame};
+use crate::storage::{FrameRecord, Storage, StorageError, StoredFrame};
 use sgnav_client::wire::{Decision, DecisionRecord, Mode, SceneGraph, SessionOutcome, TargetKind};
 use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{Frame, Limits};
@@ -96,6 +96,11 @@ pub(crate) struct Actor {
     pub ready: watch::Sender<bool>,
     /// Perception limits, for decoding restored frames as the registry decoded them.
     pub limits: Limits,
+    /// The ownership epoch this node holds the session at; every record carries it.
+    pub epoch: i64,
+    /// Set when the store refuses a write because another node took the session over;
+    /// the actor then ends without closing the session (it lives on over there).
+    pub moved: Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// A decision and its record, waiting for a successful commit.
@@ -185,11 +190,25 @@ impl Actor {
                     None => break "dropped",
                     Some(cmd) => {
                         self.handle(cmd, &cancel, &shutdown).await;
+                        if self.is_moved() {
+                            break "moved";
+                        }
                         deadline = tokio::time::Instant::now() + self.idle_timeout;
                     }
                 },
             }
         };
+        if reason == "moved" {
+            // The session lives on at its new owner: nothing here is closed, and frames
+            // already queued are answered with where to retry.
+            rx.close();
+            while let Ok(Command::Frame { reply, .. }) = rx.try_recv() {
+                let _ = reply.send(Err(self.moved_error()));
+            }
+            tracing::info!(session_id = %self.id, epoch = self.epoch, "session moved to another node");
+            let _ = self.events.send(SessionEvent::Closed { reason });
+            return reason;
+        }
         let now = unix_now_s();
         self.info.send_modify(|i| {
             if i.state != SessionState::Failed {
@@ -208,14 +227,25 @@ impl Actor {
         };
         self.history
             .close(&self.id, self.info.borrow().clone(), map);
-        // A shutdown leaves the session open in the store: the next start restores it.
+        // A shutdown leaves the session open in the store: the next start (or another node,
+        // which may take it over at once: the lease is ended here) restores it.
+        if let Some(storage) = &self.storage
+            && reason == "shutdown"
+            && self.failed.is_none()
+            && let Err(e) = storage.release(&self.id, self.epoch, now).await
+        {
+            tracing::warn!(session_id = %self.id, error = %e, "ending the session's lease failed");
+        }
         if let Some(storage) = &self.storage
             && (reason != "shutdown" || self.failed.is_some())
         {
             let info = self.info.borrow().clone();
             match serde_json::to_string(&info) {
                 Ok(json) => {
-                    if let Err(e) = storage.close_session(&self.id, json, now, reason).await {
+                    if let Err(e) = storage
+                        .close_session(&self.id, self.epoch, json, now, reason)
+                        .await
+                    {
                         tracing::warn!(session_id = %self.id, error = %e, "closing the session in the store failed");
                     }
                 }
@@ -251,6 +281,28 @@ impl Actor {
                 // The client may have gone away; the decision is kept for a replay.
                 let _ = reply.send(result);
             }
+        }
+    }
+
+    fn is_moved(&self) -> bool {
+        self.moved.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    fn moved_error(&self) -> SessionError {
+        SessionError::OwnedElsewhere {
+            id: self.id.to_string(),
+            node: "another node".to_string(),
+            retry_after_s: 1,
+        }
+    }
+
+    /// The error for a write the store refused: a fenced one marks the session moved.
+    fn store_refused(&self, e: StorageError) -> SessionError {
+        if let StorageError::Fenced { .. } = e {
+            self.moved.store(true, std::sync::atomic::Ordering::SeqCst);
+            self.moved_error()
+        } else {
+            SessionError::Storage(e.to_string())
         }
     }
 
@@ -303,9 +355,10 @@ impl Actor {
                 self.publish(p.decision.clone(), p.place, true, views);
                 Ok(Some(p.decision))
             }
+            Err(e @ StorageError::Fenced { .. }) => Err(self.store_refused(e)),
             Err(e) => {
                 self.pending = Some(p);
-                Err(SessionError::Storage(e.to_string()))
+                Err(self.store_refused(e))
             }
         }
     }
@@ -320,6 +373,9 @@ impl Actor {
     ) -> Result<Arc<Decision>, SessionError> {
         if let Some(reason) = &self.failed {
             return Err(self.failed_error(reason));
+        }
+        if self.is_moved() {
+            return Err(self.moved_error());
         }
         if let Some(flushed) = self.flush_pending().await?
             && flushed.seq == frame.seq
@@ -363,22 +419,24 @@ impl Actor {
                 heading_rad: place.heading_rad,
                 decision: decision.as_ref().clone(),
             };
-            let record = FrameRecord::new(&self.id, &frame_pb, &kept, now)
+            let record = FrameRecord::new(&self.id, self.epoch, &frame_pb, &kept, now)
                 .map_err(|e| SessionError::Storage(e.to_string()))?;
             let commit_started = Instant::now();
             let written = storage.append_frame(record.clone()).await;
             self.metrics
                 .observe_stage("commit", commit_started.elapsed().as_secs_f64() * 1000.0);
             if let Err(e) = written {
-                // Not acknowledged: the robot re-sends this seq (or sends the next one) and
-                // the commit is retried first, so the store never skips a frame the
-                // navigator has taken in.
-                self.pending = Some(Pending {
-                    record,
-                    decision,
-                    place,
-                });
-                return Err(SessionError::Storage(e.to_string()));
+                if !matches!(e, StorageError::Fenced { .. }) {
+                    // Not acknowledged: the robot re-sends this seq (or sends the next
+                    // one) and the commit is retried first, so the store never skips a
+                    // frame the navigator has taken in.
+                    self.pending = Some(Pending {
+                        record,
+                        decision,
+                        place,
+                    });
+                }
+                return Err(self.store_refused(e));
             }
         }
         self.publish(decision.clone(), place, true, Some(views));

@@ -22,6 +22,14 @@ pub enum SessionError {
     /// The store did not take the record; nothing was acknowledged, so retrying is safe.
     #[error("{0}; retry the request")]
     Storage(String),
+    /// Another node owns the session (its lease is running, or it took the session over
+    /// from this one); nothing of the request was done here, so retrying is safe.
+    #[error("session {id} is served by another node ({node}); retry in {retry_after_s} s")]
+    OwnedElsewhere {
+        id: String,
+        node: String,
+        retry_after_s: u32,
+    },
     /// A graph version or map step older than any snapshot the history still keeps.
     #[error("{0}")]
     SnapshotGone(String),

@@ -51,9 +51,23 @@ pub struct SessionHandle {
     /// Frames admitted and not yet answered: one being processed plus a full mailbox.
     /// Taken before decoding, so overload is refused at once instead of queueing work.
     admitted: Arc<tokio::sync::Semaphore>,
+    /// The ownership epoch this node holds the session at (see `storage::lease`).
+    epoch: i64,
+    /// Set by the actor when the store refused its write because another node took the
+    /// session over: the handle is stale, and the next request restores or redirects.
+    moved: Arc<AtomicBool>,
 }
 
 impl SessionHandle {
+    /// Another node has taken the session over from this one.
+    pub fn is_moved(&self) -> bool {
+        self.moved.load(Ordering::SeqCst)
+    }
+
+    fn same_actor(&self, other: &SessionHandle) -> bool {
+        Arc::ptr_eq(&self.moved, &other.moved)
+    }
+
     pub fn info(&self) -> SessionInfo {
         self.info.borrow().clone()
     }
@@ -141,6 +155,8 @@ struct Started<'a> {
     llm_question_budget: Option<u64>,
     /// Its place among the live sessions, given back when the actor ends.
     seat: Seat,
+    /// The ownership epoch this node holds it at (1 for a new session).
+    epoch: i64,
 }
 
 pub struct Registry {
@@ -310,6 +326,7 @@ impl Registry {
                 owner,
                 llm_question_budget: creator.llm_question_budget,
                 seat,
+                epoch: 1,
             },
             Vec::new(),
         )?;
@@ -331,6 +348,7 @@ impl Registry {
             owner,
             llm_question_budget,
             seat,
+            epoch,
         } = started;
         let params = spec.nav_params(&self.cfg);
         let info = SessionInfo {
@@ -359,6 +377,7 @@ impl Registry {
         let (ready_tx, ready_rx) = watch::channel(restore.is_empty());
         let (events, _) = broadcast::channel(64);
         let cancel = CancellationToken::new();
+        let moved = Arc::new(AtomicBool::new(false));
         let llm = match (spec.options.reasoner, &self.llm) {
             (sgnav_core::navigation::Reasoner::Llm, Some(pool)) => {
                 Some(Arc::new(LlmReasoner::new(
@@ -416,6 +435,8 @@ impl Registry {
             restore,
             ready: ready_tx,
             limits: self.limits,
+            epoch,
+            moved: moved.clone(),
         };
         self.history.open(&id);
         let handle = SessionHandle {
@@ -430,6 +451,8 @@ impl Registry {
             admitted: Arc::new(tokio::sync::Semaphore::new(
                 self.cfg.session.mailbox_capacity + 1,
             )),
+            epoch,
+            moved: moved.clone(),
         };
         self.sessions.insert(id.clone(), handle);
         self.metrics.active_sessions.inc();
@@ -441,8 +464,13 @@ impl Registry {
             let _seat = seat;
             let reason = actor.run(rx, cancel, shutdown).await;
             if let Some(registry) = registry.upgrade() {
-                registry.sessions.remove(&id);
-                if let Some(pool) = &registry.llm {
+                // Only this actor's own handle: a session that moved may already have a
+                // newer actor here under the same id.
+                let removed = registry
+                    .sessions
+                    .remove_if(&id, |_, h| Arc::ptr_eq(&h.moved, &moved))
+                    .is_some();
+                if removed && let Some(pool) = &registry.llm {
                     pool.forget_session(&id);
                 }
             }
@@ -457,10 +485,19 @@ impl Registry {
     }
 
     pub fn get(&self, id: &str) -> Result<SessionHandle, SessionError> {
-        self.sessions
+        let handle = self
+            .sessions
             .get(id)
             .map(|h| h.value().clone())
-            .ok_or_else(|| SessionError::NotFound(id.to_string()))
+            .ok_or_else(|| SessionError::NotFound(id.to_string()))?;
+        if handle.is_moved() {
+            return Err(SessionError::OwnedElsewhere {
+                id: id.to_string(),
+                node: "another node".to_string(),
+                retry_after_s: 1,
+            });
+        }
+        Ok(handle)
     }
 
     /// Closes a session. With a store, the session is closed there before this returns
@@ -486,7 +523,7 @@ impl Registry {
             let json = serde_json::to_string(&info)
                 .map_err(|e| SessionError::Storage(format!("session info to JSON: {e}")))?;
             storage
-                .close_session(id, json, now, "deleted")
+                .close_session(id, handle.epoch, json, now, "deleted")
                 .await
                 .map_err(|e| SessionError::Storage(e.to_string()))?;
         }

@@ -15,10 +15,12 @@
 //! checks, so building needs no database). The schema is versioned ([`schema`]) and
 //! migrated at start-up.
 
+mod lease;
 mod records;
 mod schema;
 mod writer;
 
+pub use lease::Acquired;
 pub use records::{FrameRecord, SessionRecord, StoredFrame, StoredSession, encode_frame};
 
 use prometheus_client::metrics::counter::Counter;
@@ -45,6 +47,15 @@ pub struct StorageConfig {
     pub retention_closed_s: f64,
     /// Connections in the read and write pool.
     pub max_connections: u32,
+    /// This node's name in the sessions' ownership records (several nodes share one
+    /// PostgreSQL). Empty: the `HOSTNAME` environment variable, else the machine's host
+    /// name, else `sgnav`. A node that
+    /// restarts under the same name takes its sessions back at once; under a new name it
+    /// waits for their leases to run out.
+    pub node_id: String,
+    /// How long a session stays its owner's after the owner's last committed frame,
+    /// seconds: another node takes it over only once this has run out.
+    pub lease_s: f64,
 }
 
 impl Default for StorageConfig {
@@ -55,6 +66,8 @@ impl Default for StorageConfig {
             max_batch: 512,
             retention_closed_s: 7.0 * 24.0 * 3600.0,
             max_connections: 4,
+            node_id: String::new(),
+            lease_s: 5.0,
         }
     }
 }
@@ -81,7 +94,27 @@ impl StorageConfig {
         if !self.retention_closed_s.is_finite() || self.retention_closed_s < 0.0 {
             return Err("storage.retention_closed_s must be 0 or more".into());
         }
+        if !(self.lease_s.is_finite() && self.lease_s > 0.0) {
+            return Err("storage.lease_s must be a positive number".into());
+        }
+        if self.node_id.len() > 253 || self.node_id.chars().any(char::is_control) {
+            return Err("storage.node_id must be at most 253 printable characters".into());
+        }
         Ok(())
+    }
+
+    /// The node name written into ownership records (see [`StorageConfig::node_id`]).
+    /// Nodes that share a store must resolve to distinct names.
+    pub fn resolved_node_id(&self) -> String {
+        if !self.node_id.is_empty() {
+            return self.node_id.clone();
+        }
+        let usable = |h: &String| !h.is_empty() && h.len() <= 253;
+        std::env::var("HOSTNAME")
+            .ok()
+            .filter(usable)
+            .or_else(|| gethostname::gethostname().into_string().ok().filter(usable))
+            .unwrap_or_else(|| "sgnav".to_string())
     }
 }
 
@@ -98,6 +131,10 @@ pub enum StorageError {
     Corrupt(String),
     #[error("storage: {0}")]
     Config(String),
+    /// The write came from a node that no longer owns the session (another node took it
+    /// over and raised its epoch); it was refused, and nothing of it is stored.
+    #[error("session {id} is now served by another node (epoch {epoch} is stale)")]
+    Fenced { id: String, epoch: i64 },
 }
 
 impl From<sqlx::Error> for StorageError {
@@ -131,6 +168,8 @@ pub struct StorageStats {
     pub frame_bytes: Counter,
     pub frames: Counter,
     pub commit_failures: Counter,
+    pub fenced_writes: Counter,
+    pub takeovers: Counter,
 }
 
 impl StorageStats {
@@ -160,6 +199,16 @@ impl StorageStats {
             "Store transactions that failed (every write in them was refused)",
             self.commit_failures.clone(),
         );
+        registry.register(
+            "storage_fenced_writes",
+            "Writes refused because another node had taken the session over (stale epoch)",
+            self.fenced_writes.clone(),
+        );
+        registry.register(
+            "storage_takeovers",
+            "Sessions this node took over from another node whose lease had run out",
+            self.takeovers.clone(),
+        );
     }
 }
 
@@ -174,6 +223,9 @@ struct Inner {
     backend: Backend,
     writes: mpsc::Sender<writer::Write>,
     retention_closed_s: f64,
+    node_id: String,
+    lease_s: f64,
+    stats: StorageStats,
 }
 
 /// The SQLite file a `sqlite://` URL names (none for in-memory databases).
@@ -245,17 +297,21 @@ impl Storage {
             .connect(&url)
             .await?;
         schema::migrate(&pool, backend).await?;
+        let node_id = cfg.resolved_node_id();
         let writes = writer::start(
             pool.clone(),
             backend,
             writer::Params {
                 window: Duration::from_millis(cfg.commit_window_ms),
                 max_batch: cfg.max_batch,
+                node_id: node_id.clone(),
+                lease_s: cfg.lease_s,
             },
-            stats,
+            stats.clone(),
         );
         tracing::info!(
             backend = backend.as_str(),
+            node_id = %node_id,
             "storage ready: sessions are durable"
         );
         Ok(Some(Self {
@@ -264,12 +320,20 @@ impl Storage {
                 backend,
                 writes,
                 retention_closed_s: cfg.retention_closed_s,
+                node_id,
+                lease_s: cfg.lease_s,
+                stats,
             }),
         }))
     }
 
     pub fn backend(&self) -> Backend {
         self.inner.backend
+    }
+
+    /// The name this node writes into ownership records.
+    pub fn node_id(&self) -> &str {
+        &self.inner.node_id
     }
 
     async fn write(&self, op: writer::Op) -> Result<(), StorageError> {
@@ -288,20 +352,25 @@ impl Storage {
     }
 
     /// Durable when it returns `Ok`; writing the same `(session, seq)` again is a no-op.
+    /// Refused with [`StorageError::Fenced`] when the record's epoch is no longer the
+    /// session's (another node took it over); committed, it extends this node's lease.
     pub async fn append_frame(&self, rec: FrameRecord) -> Result<(), StorageError> {
         self.write(writer::Op::AppendFrame(rec)).await
     }
 
-    /// Marks the session closed (it is not restored again) and keeps its final state.
+    /// Marks the session closed (it is not restored again) and keeps its final state;
+    /// refused with [`StorageError::Fenced`] unless this node still owns it at `epoch`.
     pub async fn close_session(
         &self,
         id: &str,
+        epoch: i64,
         final_info_json: String,
         closed_at_s: f64,
         reason: &str,
     ) -> Result<(), StorageError> {
         self.write(writer::Op::CloseSession {
             id: id.to_string(),
+            epoch,
             final_info_json,
             closed_at_s,
             reason: reason.to_string(),
@@ -313,7 +382,7 @@ impl Storage {
     pub async fn session(&self, id: &str) -> Result<Option<StoredSession>, StorageError> {
         let row = sqlx::query(
             "SELECT id, request, created_at_s, closed_at_s, close_reason, final_info, owner, \
-             llm_question_budget FROM sessions WHERE id = $1",
+             llm_question_budget, owner_node, epoch, lease_until_s FROM sessions WHERE id = $1",
         )
         .bind(id)
         .fetch_optional(&self.inner.pool)

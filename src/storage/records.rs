@@ -34,6 +34,8 @@ pub struct SessionRecord {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameRecord {
     pub session_id: String,
+    /// The ownership epoch the writing node holds the session at (see `lease`).
+    pub epoch: i64,
     pub seq: i64,
     pub step: i64,
     pub stored_at_s: f64,
@@ -46,6 +48,7 @@ impl FrameRecord {
     /// pages it, into a record.
     pub fn new(
         session_id: &str,
+        epoch: i64,
         frame_pb: &[u8],
         decision: &DecisionRecord,
         stored_at_s: f64,
@@ -58,6 +61,7 @@ impl FrameRecord {
             .map_err(|e| StorageError::Corrupt(format!("decision to JSON: {e}")))?;
         Ok(Self {
             session_id: session_id.to_string(),
+            epoch,
             seq,
             step,
             stored_at_s,
@@ -82,6 +86,12 @@ pub struct StoredSession {
     pub final_info: Option<SessionInfo>,
     pub owner: Option<String>,
     pub llm_question_budget: Option<u64>,
+    /// The node that owns it and the epoch it owns it at (`None`, 0: never owned, a row
+    /// written before ownership was recorded).
+    pub owner_node: Option<String>,
+    pub epoch: i64,
+    /// When the owner's lease runs out, Unix seconds.
+    pub lease_until_s: Option<f64>,
 }
 
 /// A frame's row as read back, still compressed (decoded on use).
@@ -158,6 +168,9 @@ pub(super) fn session_from_row(r: &AnyRow) -> Result<StoredSession, StorageError
         llm_question_budget: r
             .try_get::<Option<i64>, _>("llm_question_budget")?
             .map(|n| u64::try_from(n).unwrap_or(0)),
+        owner_node: r.try_get("owner_node")?,
+        epoch: r.try_get("epoch")?,
+        lease_until_s: r.try_get("lease_until_s")?,
     })
 }
 

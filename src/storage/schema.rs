@@ -3,7 +3,7 @@
 //! a later release) is refused instead of misread.
 
 use super::{Backend, StorageError};
-use sqlx::{AnyPool, Row};
+use sqlx::{AnyConnection, AnyPool, Connection, Row};
 
 /// One schema step. The statements are the same in both engines except for the binary
 /// column type, written `BLOB_TYPE` here: `BLOB` in SQLite, `BYTEA` in PostgreSQL.
@@ -46,6 +46,15 @@ const MIGRATIONS: &[Migration] = &[
             "ALTER TABLE sessions ADD COLUMN llm_question_budget BIGINT",
         ],
     },
+    Migration {
+        version: 3,
+        description: "session ownership: owner node, fencing epoch, lease expiry",
+        statements: &[
+            "ALTER TABLE sessions ADD COLUMN owner_node TEXT",
+            "ALTER TABLE sessions ADD COLUMN epoch BIGINT NOT NULL DEFAULT 0",
+            "ALTER TABLE sessions ADD COLUMN lease_until_s DOUBLE PRECISION",
+        ],
+    },
 ];
 
 /// The newest schema this build knows.
@@ -53,8 +62,54 @@ pub fn latest_version() -> i64 {
     MIGRATIONS.last().map(|m| m.version).unwrap_or(0)
 }
 
-/// Applies every migration newer than the database's, each in its own transaction.
+/// A fixed key for PostgreSQL's session-level advisory lock: nodes starting together on
+/// one database migrate one at a time, and each later one finds the schema current.
+const MIGRATION_LOCK_KEY: i64 = 0x5367_6e61_7601;
+
+/// Applies every migration newer than the database's, one node at a time: in PostgreSQL
+/// on one connection that holds the migration lock for the whole run, each migration in
+/// its own transaction; in SQLite in one `BEGIN IMMEDIATE` transaction (its DDL is
+/// transactional, and the immediate lock keeps a second process out until it commits).
 pub async fn migrate(pool: &AnyPool, backend: Backend) -> Result<(), StorageError> {
+    let mut conn = pool.acquire().await?;
+    match backend {
+        Backend::Postgres => {
+            // Wrapped so the row holds an integer: the Any driver has no type for `void`.
+            sqlx::query("SELECT 1 AS locked FROM (SELECT pg_advisory_lock($1)) AS l")
+                .bind(MIGRATION_LOCK_KEY)
+                .execute(&mut *conn)
+                .await?;
+            let result = migrate_on(&mut conn, backend).await;
+            // Released with the connection too; unlocking here lets the next node go on
+            // at once.
+            if let Err(e) = sqlx::query("SELECT pg_advisory_unlock($1)")
+                .bind(MIGRATION_LOCK_KEY)
+                .execute(&mut *conn)
+                .await
+            {
+                tracing::warn!(error = %e, "releasing the migration lock failed");
+            }
+            result
+        }
+        Backend::Sqlite => {
+            sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await?;
+            match migrate_on(&mut conn, backend).await {
+                Ok(()) => {
+                    sqlx::query("COMMIT").execute(&mut *conn).await?;
+                    Ok(())
+                }
+                Err(e) => {
+                    if let Err(rollback) = sqlx::query("ROLLBACK").execute(&mut *conn).await {
+                        tracing::warn!(error = %rollback, "rolling the migration back failed");
+                    }
+                    Err(e)
+                }
+            }
+        }
+    }
+}
+
+async fn migrate_on(conn: &mut AnyConnection, backend: Backend) -> Result<(), StorageError> {
     sqlx::query(
         "CREATE TABLE IF NOT EXISTS schema_migrations (
             version BIGINT PRIMARY KEY,
@@ -62,10 +117,10 @@ pub async fn migrate(pool: &AnyPool, backend: Backend) -> Result<(), StorageErro
             applied_at_s DOUBLE PRECISION NOT NULL
         )",
     )
-    .execute(pool)
+    .execute(&mut *conn)
     .await?;
     let row = sqlx::query("SELECT COALESCE(MAX(version), 0) FROM schema_migrations")
-        .fetch_one(pool)
+        .fetch_one(&mut *conn)
         .await?;
     let current: i64 = row.try_get(0)?;
     if current > latest_version() {
@@ -76,30 +131,38 @@ pub async fn migrate(pool: &AnyPool, backend: Backend) -> Result<(), StorageErro
         )));
     }
     for m in MIGRATIONS.iter().filter(|m| m.version > current) {
-        let mut tx = pool.begin().await?;
-        let blob = match backend {
-            Backend::Sqlite => "BLOB",
-            Backend::Postgres => "BYTEA",
-        };
-        for sql in m.statements {
-            sqlx::query(&sql.replace("BLOB_TYPE", blob))
-                .execute(&mut *tx)
-                .await?;
+        match backend {
+            Backend::Postgres => {
+                let mut tx = conn.begin().await?;
+                apply(&mut tx, m, "BYTEA").await?;
+                tx.commit().await?;
+            }
+            // Already inside the caller's one transaction.
+            Backend::Sqlite => apply(&mut *conn, m, "BLOB").await?,
         }
-        sqlx::query(
-            "INSERT INTO schema_migrations (version, description, applied_at_s) VALUES ($1, $2, $3)",
-        )
-        .bind(m.version)
-        .bind(m.description)
-        .bind(crate::session::unix_now_s())
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
         tracing::info!(
             version = m.version,
             description = m.description,
             "storage schema migrated"
         );
     }
+    Ok(())
+}
+
+/// One migration's statements and its row in `schema_migrations`.
+async fn apply(conn: &mut AnyConnection, m: &Migration, blob: &str) -> Result<(), StorageError> {
+    for sql in m.statements {
+        sqlx::query(&sql.replace("BLOB_TYPE", blob))
+            .execute(&mut *conn)
+            .await?;
+    }
+    sqlx::query(
+        "INSERT INTO schema_migrations (version, description, applied_at_s) VALUES ($1, $2, $3)",
+    )
+    .bind(m.version)
+    .bind(m.description)
+    .bind(crate::session::unix_now_s())
+    .execute(&mut *conn)
+    .await?;
     Ok(())
 }

@@ -6,6 +6,7 @@
 #![allow(dead_code)]
 
 pub mod llm_stub;
+pub mod store;
 pub mod world;
 
 use base64::Engine;

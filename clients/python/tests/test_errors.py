@@ -168,7 +168,7 @@ def test_every_documented_slug_has_its_class() -> None:
         "stale-sequence", "payload-too-large", "invalid-input", "unsupported-option",
         "session-busy", "too-many-sessions", "session-failed", "internal", "draining",
         "storage-unavailable", "unauthenticated", "forbidden",
-        "quota-exceeded",
+        "quota-exceeded", "session-owned-elsewhere",
     }  # fmt: skip
     classes = errors.problem_classes()
     assert set(classes) == documented == set(SLUG_STATUS)

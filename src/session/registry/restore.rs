@@ -1,8 +1,9 @@
 //! The registry's side of durable sessions: restoring a session this process does not
 //! have from the store, and paging a closed session's decisions from it.
 
-use super::{Registry, SeatLimits, SessionError, Started};
+use super::{Registry, SeatLimits, SessionError, SessionHandle, Started};
 use crate::session::spec::{CreateSessionRequest, SessionSpec};
+use crate::storage::Acquired;
 use sgnav_client::wire::DecisionPage;
 use std::sync::Arc;
 
@@ -11,8 +12,13 @@ impl Registry {
     /// restart): its actor replays the stored frames before it takes any request. A no-op
     /// for live sessions, for unknown ids (the caller's lookup then answers 404) and for
     /// closed ones (read from the store as history).
+    ///
+    /// With several nodes on one store the session is restored only once this node owns
+    /// it ([`crate::storage::Storage::acquire`]): while another node's lease runs, the
+    /// answer is [`SessionError::OwnedElsewhere`]. A handle whose actor learnt that
+    /// another node took the session over is dropped here and the session acquired anew.
     pub async fn load(self: &Arc<Self>, id: &str) -> Result<(), SessionError> {
-        if let Some(handle) = self.sessions.get(id).map(|h| h.value().clone()) {
+        if let Some(handle) = self.live(id) {
             handle.ready().await;
             return Ok(());
         }
@@ -24,7 +30,7 @@ impl Registry {
         }
         let handle = {
             let _guard = self.restoring.lock().await;
-            match self.sessions.get(id).map(|h| h.value().clone()) {
+            match self.live(id) {
                 Some(handle) => handle,
                 None => {
                     let storage_err =
@@ -44,6 +50,26 @@ impl Registry {
                             "stored session {id} is not valid under this configuration: {e}"
                         ))
                     })?;
+                    let epoch = match storage
+                        .acquire(id, crate::session::unix_now_s())
+                        .await
+                        .map_err(storage_err)?
+                    {
+                        Acquired::Owned { epoch, .. } => epoch,
+                        Acquired::Gone => return Ok(()),
+                        Acquired::Held {
+                            node,
+                            retry_after_s,
+                        } => {
+                            return Err(SessionError::OwnedElsewhere {
+                                id: id.to_string(),
+                                node,
+                                retry_after_s: retry_after(retry_after_s),
+                            });
+                        }
+                    };
+                    // Owned from here: the old owner's writes are refused, so the frames
+                    // read now are all the session will ever have had before this node.
                     let frames = storage.all_frames(id).await.map_err(storage_err)?;
                     // Counted, never refused: the session was acknowledged before.
                     let seat = self
@@ -57,6 +83,7 @@ impl Registry {
                             owner: stored.owner.as_deref(),
                             llm_question_budget: stored.llm_question_budget,
                             seat,
+                            epoch,
                         },
                         frames,
                     )
@@ -68,6 +95,17 @@ impl Registry {
         // The lock is released: other sessions restore meanwhile, in their own actors.
         handle.ready().await;
         Ok(())
+    }
+
+    /// The session's handle, unless there is none or its actor found the session moved to
+    /// another node (that handle is removed).
+    fn live(&self, id: &str) -> Option<SessionHandle> {
+        let handle = self.sessions.get(id).map(|h| h.value().clone())?;
+        if !handle.is_moved() {
+            return Some(handle);
+        }
+        self.sessions.remove_if(id, |_, h| h.same_actor(&handle));
+        None
     }
 
     /// A closed session's decisions from the store, when memory no longer has it (after a
@@ -109,5 +147,14 @@ impl Registry {
             next_after_seq,
             dropped: 0,
         })
+    }
+}
+
+/// Whole seconds for `Retry-After`: at least 1, so a client never spins.
+fn retry_after(seconds: f64) -> u32 {
+    if seconds.is_finite() && seconds > 1.0 {
+        seconds.ceil().min(f64::from(u32::MAX)) as u32
+    } else {
+        1
     }
 }

@@ -11,6 +11,9 @@ What is retried, and why it is safe:
   once when it is longer (waiting out a long quota is the caller's decision).
 * ``storage-unavailable`` (HTTP 503): the server's store did not take the record, so
   nothing was acknowledged and the same request is repeated, with the same wait.
+* ``session-owned-elsewhere`` (HTTP 503): in a cluster another node owns the session;
+  nothing was done, and the request is repeated the same way (the proxy routes it to the
+  owner, or the node takes the session over once the owner's lease runs out).
 * :class:`~sgnav_client.errors.SgnavConnectionError` with ``retryable`` set, for
   requests that may be repeated: frames (a re-sent ``seq`` is answered with the same
   decision), reads and deletes. Session creation is not repeated after a lost
@@ -31,6 +34,7 @@ from .errors import (
     QuotaExceededError,
     SessionBusyError,
     SgnavConnectionError,
+    SessionOwnedElsewhereError,
     SgnavError,
     StorageUnavailableError,
     TooManySessionsError,
@@ -89,7 +93,13 @@ def run(
     while True:
         try:
             return call()
-        except (SessionBusyError, TooManySessionsError, QuotaExceededError, StorageUnavailableError) as e:
+        except (
+            SessionBusyError,
+            TooManySessionsError,
+            QuotaExceededError,
+            StorageUnavailableError,
+            SessionOwnedElsewhereError,
+        ) as e:
             if attempt >= policy.max_attempts:
                 raise
             given = e.retry_after_s if e.retry_after_s is not None else policy.default_retry_after_s

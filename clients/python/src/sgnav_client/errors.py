@@ -179,6 +179,14 @@ class StorageUnavailableError(ProblemError):
     slug = "storage-unavailable"
 
 
+class SessionOwnedElsewhereError(ProblemError):
+    """503 ``session-owned-elsewhere``: in a cluster, another node owns the session (its
+    lease is running); nothing was done, so the same request is retried (honouring
+    ``Retry-After``), and the node takes the session over once the lease runs out."""
+
+    slug = "session-owned-elsewhere"
+
+
 _BY_SLUG: dict[str, type[ProblemError]] = {
     cls.slug: cls
     for cls in (
@@ -199,6 +207,7 @@ _BY_SLUG: dict[str, type[ProblemError]] = {
         InternalServerError,
         DrainingError,
         StorageUnavailableError,
+        SessionOwnedElsewhereError,
     )
 }
 
@@ -222,6 +231,7 @@ SLUG_STATUS: dict[str, tuple[int, str]] = {
     "internal": (500, "Internal error"),
     "draining": (503, "Server draining"),
     "storage-unavailable": (503, "Storage unavailable"),
+    "session-owned-elsewhere": (503, "Session owned by another node"),
 }
 
 
