@@ -274,6 +274,36 @@ paths:
         '404': { $ref: '#/components/responses/Problem' }
         '503': { $ref: '#/components/responses/Problem' }
         '500': { $ref: '#/components/responses/Problem' }
+  /v1/sessions/{id}/export:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      operationId: exportSession
+      summary: The session as a bag, for `sgnav replay`
+      description: |
+        Newline-delimited JSON read from the session store: a header line (`format`
+        "sgnav-bag", `version` 1, the session's creation request, its creation and close
+        times, its final state when closed, and `frames`, the number of frame lines that
+        follow), then one line per acknowledged frame in seq order: `seq`, `stored_at_s`,
+        `frame_pb` (the frame as the wire protobuf `Frame`, standard base64) and
+        `decision` (the decision sent, as in `listDecisions`). Live and closed sessions,
+        until `storage.retention_closed_s` has passed. LLM answers are not recorded, so a
+        `reasoner: llm` session cannot be replayed from its bag. A server without a store
+        (`storage.url = "none"`) answers 422 `unsupported-option`. A body shorter than its
+        header's `frames` was cut short by a store error.
+      responses:
+        '401': { $ref: '#/components/responses/Problem' }
+        '403': { $ref: '#/components/responses/Problem' }
+        '200':
+          description: The bag
+          headers:
+            content-disposition: { schema: { type: string } }
+          content:
+            application/x-ndjson:
+              schema: { type: string }
+        '404': { $ref: '#/components/responses/Problem' }
+        '422': { $ref: '#/components/responses/Problem' }
+        '503': { $ref: '#/components/responses/Problem' }
   /v1/sessions/{id}/events:
     parameters:
       - $ref: '#/components/parameters/SessionId'

@@ -22,6 +22,7 @@ pub mod fuzzing;
 pub mod incident;
 pub mod llm;
 pub mod metrics;
+pub mod replay;
 pub mod session;
 pub mod sim_launch;
 pub mod storage;

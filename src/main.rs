@@ -1,5 +1,6 @@
-//! `sgnav serve | sim | bench | keys`: the service, the simulated robot, the benchmark
-//! that prints its numbers, and API-key generation.
+//! `sgnav serve | sim | bench | keys | replay`: the service, the simulated robot, the
+//! benchmark that prints its numbers, API-key generation, and the offline replay of a
+//! recorded session.
 
 use clap::{Parser, Subcommand};
 use sgnav::config::Config;
@@ -43,6 +44,10 @@ enum Command {
     /// Measure per-frame stage times and throughput under load (`sgnav-bench` adds the
     /// session heap).
     Bench(sgnav::bench::BenchArgs),
+    /// Run a recorded session again offline (a bag from `GET /v1/sessions/{id}/export`, or
+    /// `--session ID` from the store) and report the first decision that differs. Exit
+    /// status 0: identical; 1: a decision differs; 2: it could not be replayed.
+    Replay(sgnav::replay::ReplayArgs),
 }
 
 #[derive(Subcommand)]
@@ -105,6 +110,19 @@ fn new_key(role: &str, name: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `sgnav replay`'s exit status: 0 identical, 1 a decision differs, 2 the session could
+/// not be replayed.
+async fn replay(args: sgnav::replay::ReplayArgs) -> ExitCode {
+    match sgnav::replay::run(args).await {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("sgnav replay: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let runtime = match tokio::runtime::Builder::new_multi_thread()
@@ -117,7 +135,7 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let result: anyhow::Result<()> = runtime.block_on(async move {
+    let result: anyhow::Result<ExitCode> = runtime.block_on(async move {
         match cli.command {
             Command::Serve {
                 config,
@@ -129,19 +147,26 @@ fn main() -> ExitCode {
                 sgnav::telemetry::init(&cfg.log);
                 let (listener, addr) = sgnav::api::bind(&cfg).await?;
                 tracing::info!(%addr, "sgnav listening (HTTP and gRPC)");
-                sgnav::api::serve(Arc::new(cfg), listener, sgnav::api::shutdown_signal()).await
+                sgnav::api::serve(Arc::new(cfg), listener, sgnav::api::shutdown_signal())
+                    .await
+                    .map(|()| ExitCode::SUCCESS)
             }
             Command::Keys {
                 command: KeysCommand::New { role, name },
-            } => new_key(&role, &name),
-            Command::Bench(args) => sgnav::bench::run(args, None).await,
+            } => new_key(&role, &name).map(|()| ExitCode::SUCCESS),
+            Command::Bench(args) => sgnav::bench::run(args, None)
+                .await
+                .map(|()| ExitCode::SUCCESS),
             Command::Sim(args) => {
-                sgnav_sim::runner::run(*args, Some(sgnav::sim_launch::launcher())).await
+                sgnav_sim::runner::run(*args, Some(sgnav::sim_launch::launcher()))
+                    .await
+                    .map(|()| ExitCode::SUCCESS)
             }
+            Command::Replay(args) => Ok(replay(args).await),
         }
     });
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("sgnav: {e:#}");
             ExitCode::FAILURE

@@ -254,11 +254,13 @@ async fn a_killed_and_a_paused_node_lose_no_frame_and_never_share_a_session() {
         let _ = child.wait().await;
     }
     alive[victim] = false;
-    // Failover time: from the kill to each of its sessions' next acknowledged frame.
+    // Failover time: from the kill to each of its sessions' second acknowledged frame
+    // after it. (The first may be one the node answered just before it died; a robot has
+    // one frame in flight, so the second was served elsewhere.)
     let mut went_on: Vec<Option<f64>> = vec![None; moved.len()];
     for _ in 0..12_000 {
         for (k, &i) in moved.iter().enumerate() {
-            if went_on[k].is_none() && acks[i].load(Ordering::SeqCst) > at_kill[k] {
+            if went_on[k].is_none() && acks[i].load(Ordering::SeqCst) > at_kill[k] + 1 {
                 went_on[k] = Some(killed_at.elapsed().as_secs_f64());
             }
         }
@@ -362,7 +364,7 @@ async fn a_killed_and_a_paused_node_lose_no_frame_and_never_share_a_session() {
     failover_s.sort_by(f64::total_cmp);
     eprintln!(
         "failover: 1 SIGKILL, 1 SIGSTOP; {} sessions moved at the kill, next frame after \
-         {:.2} s (median) / {:.2} s (max); {} sessions x {FRAMES} frames, 0 lost; \
+         {:.2} s (median) / {:.2} s (max) (the second frame after the kill); {} sessions x {FRAMES} frames, 0 lost; \
          lease {LEASE_S} s; refused writes at the resumed node: {fenced}",
         failover_s.len(),
         failover_s.get(failover_s.len() / 2).copied().unwrap_or(0.0),

@@ -229,6 +229,10 @@ impl ApiError {
             SessionError::Draining => Self::Draining,
             SessionError::Storage(_) => Self::StorageUnavailable(e.to_string()),
             SessionError::SnapshotGone(_) => Self::SnapshotGone(e.to_string()),
+            SessionError::NotRecorded => Self::Unsupported {
+                detail: e.to_string(),
+                field: None,
+            },
             SessionError::OwnedElsewhere { retry_after_s, .. } => Self::OwnedElsewhere {
                 detail: e.to_string(),
                 retry_after_s,

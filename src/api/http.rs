@@ -62,6 +62,7 @@ http_routes! {
     GET "/v1/sessions/{id}/graph" => get_graph,
     GET "/v1/sessions/{id}/decisions" => get_decisions,
     GET "/v1/sessions/{id}/map.png" => get_map,
+    GET "/v1/sessions/{id}/export" => export_session,
     GET "/v1/sessions/{id}/events" => sse::session_events,
     POST "/v1/sessions/{id}/events/ticket" => sse::events_ticket,
     GET "/v1/llm" => llm_status,
@@ -202,6 +203,42 @@ async fn delete_session(
         .await
         .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// `GET /v1/sessions/{id}/export`: the session as a bag (newline-delimited JSON, see
+/// `session::bag`), streamed from the store as it is read. A store error after the first
+/// line ends the body early; the header's frame count tells a reader it is short.
+#[tracing::instrument(skip_all, fields(session_id = %id))]
+async fn export_session(
+    State(st): State<AppState>,
+    Extension(who): Extension<Principal>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    use futures::StreamExt;
+    st.authorize(&who, Access::ReadSession, &id).await?;
+    let lines = st
+        .registry
+        .export(&id)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
+    let session_id = id.clone();
+    let body = axum::body::Body::from_stream(lines.map(move |line| {
+        line.map(bytes::Bytes::from).map_err(|e| {
+            tracing::warn!(session_id = %session_id, error = %e, "export cut short");
+            std::io::Error::other(e.to_string())
+        })
+    }));
+    let mut headers = HeaderMap::new();
+    headers.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/x-ndjson"),
+    );
+    // The id is 32 hex digits (checked by the lookup above), so it is a safe file name.
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"sgnav-{id}.bag.ndjson\""))
+    {
+        headers.insert(header::CONTENT_DISPOSITION, v);
+    }
+    Ok((headers, body).into_response())
 }
 
 /// Admission comes first, before the body is read: a busy session costs an overloaded

@@ -30,6 +30,11 @@ pub enum SessionError {
         node: String,
         retry_after_s: u32,
     },
+    /// The server keeps no store (`storage.url = "none"`), so it has no recorded frames.
+    #[error(
+        "this server records no frames (storage.url is \"none\"), so there is nothing to export"
+    )]
+    NotRecorded,
     /// A graph version or map step older than any snapshot the history still keeps.
     #[error("{0}")]
     SnapshotGone(String),

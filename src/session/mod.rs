@@ -1,6 +1,7 @@
 //! Session actors and the registry that routes to them.
 
 mod actor;
+pub mod bag;
 mod error;
 mod graph_log;
 pub mod history;

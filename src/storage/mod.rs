@@ -21,12 +21,14 @@ mod schema;
 mod writer;
 
 pub use lease::Acquired;
-pub use records::{FrameRecord, SessionRecord, StoredFrame, StoredSession, encode_frame};
+pub use records::{
+    FrameRecord, SessionRecord, StoredFrame, StoredSession, decompress, encode_frame,
+};
 
 use prometheus_client::metrics::counter::Counter;
 use serde::{Deserialize, Serialize};
-use sqlx::AnyPool;
 use sqlx::any::{AnyPoolOptions, install_default_drivers};
+use sqlx::{AnyPool, Row};
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{mpsc, oneshot};
@@ -274,11 +276,24 @@ impl Storage {
                 });
             }
         }
+        // PostgreSQL: a node that stops mid-transaction (paused, cut off) must not hold a
+        // session's row lock for longer than a lease, or no other node could take the
+        // session over; and nothing here waits on a lock for longer than that either (it
+        // fails, and the request is retried).
+        let lease_ms = (cfg.lease_s * 1000.0).round().clamp(100.0, 86_400_000.0) as u64;
         let pool = AnyPoolOptions::new()
             .max_connections(cfg.max_connections)
             .acquire_timeout(Duration::from_secs(10))
             .after_connect(move |conn, _meta| {
                 Box::pin(async move {
+                    if backend == Backend::Postgres {
+                        for setting in [
+                            format!("SET idle_in_transaction_session_timeout = {lease_ms}"),
+                            format!("SET lock_timeout = {lease_ms}"),
+                        ] {
+                            sqlx::query(&setting).execute(&mut *conn).await?;
+                        }
+                    }
                     if backend == Backend::Sqlite {
                         // WAL: readers never block the writer. FULL: a commit is on disk
                         // (the WAL is fsynced) before it returns, which the ack relies on.
@@ -412,6 +427,16 @@ impl Storage {
         .fetch_all(&self.inner.pool)
         .await?;
         rows.iter().map(records::frame_from_row).collect()
+    }
+
+    /// How many frames the store has for the session.
+    pub async fn frame_count(&self, id: &str) -> Result<u64, StorageError> {
+        let row = sqlx::query("SELECT COUNT(*) AS n FROM frames WHERE session_id = $1")
+            .bind(id)
+            .fetch_one(&self.inner.pool)
+            .await?;
+        let n: i64 = row.try_get("n")?;
+        Ok(u64::try_from(n).unwrap_or(0))
     }
 
     /// Every frame of the session, in order (what a restore replays).

@@ -71,20 +71,27 @@ const MIGRATION_LOCK_KEY: i64 = 0x5367_6e61_7601;
 /// its own transaction; in SQLite in one `BEGIN IMMEDIATE` transaction (its DDL is
 /// transactional, and the immediate lock keeps a second process out until it commits).
 pub async fn migrate(pool: &AnyPool, backend: Backend) -> Result<(), StorageError> {
-    let mut conn = pool.acquire().await?;
+    // Detached: it leaves the pool and closes when done, so the lock settings changed on
+    // it below never reach another statement.
+    let mut conn = pool.acquire().await?.detach();
     match backend {
         Backend::Postgres => {
+            // Waiting for another node's migration is not bounded by the pool's lock
+            // timeout.
+            sqlx::query("SET lock_timeout = 0")
+                .execute(&mut conn)
+                .await?;
             // Wrapped so the row holds an integer: the Any driver has no type for `void`.
             sqlx::query("SELECT 1 AS locked FROM (SELECT pg_advisory_lock($1)) AS l")
                 .bind(MIGRATION_LOCK_KEY)
-                .execute(&mut *conn)
+                .execute(&mut conn)
                 .await?;
             let result = migrate_on(&mut conn, backend).await;
             // Released with the connection too; unlocking here lets the next node go on
             // at once.
             if let Err(e) = sqlx::query("SELECT pg_advisory_unlock($1)")
                 .bind(MIGRATION_LOCK_KEY)
-                .execute(&mut *conn)
+                .execute(&mut conn)
                 .await
             {
                 tracing::warn!(error = %e, "releasing the migration lock failed");
@@ -92,14 +99,14 @@ pub async fn migrate(pool: &AnyPool, backend: Backend) -> Result<(), StorageErro
             result
         }
         Backend::Sqlite => {
-            sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await?;
+            sqlx::query("BEGIN IMMEDIATE").execute(&mut conn).await?;
             match migrate_on(&mut conn, backend).await {
                 Ok(()) => {
-                    sqlx::query("COMMIT").execute(&mut *conn).await?;
+                    sqlx::query("COMMIT").execute(&mut conn).await?;
                     Ok(())
                 }
                 Err(e) => {
-                    if let Err(rollback) = sqlx::query("ROLLBACK").execute(&mut *conn).await {
+                    if let Err(rollback) = sqlx::query("ROLLBACK").execute(&mut conn).await {
                         tracing::warn!(error = %rollback, "rolling the migration back failed");
                     }
                     Err(e)

@@ -3,17 +3,10 @@
 //! request.
 
 use super::{Actor, SessionState};
-use sgnav_client::wire::Decision;
+use crate::session::bag::same_decision;
 use std::sync::Arc;
 use std::time::Instant;
 use tokio_util::sync::CancellationToken;
-
-/// Decisions equal but for their timings, which no replay reproduces.
-pub(super) fn same_decision(a: &Decision, b: &Decision) -> bool {
-    let mut a = a.clone();
-    a.timings_ms = b.timings_ms;
-    a == *b
-}
 
 impl Actor {
     /// Rebuilds a restored session: every stored frame goes through the same pipeline as

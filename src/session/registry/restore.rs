@@ -2,8 +2,13 @@
 //! have from the store, and paging a closed session's decisions from it.
 
 use super::{Registry, SeatLimits, SessionError, SessionHandle, Started};
+use crate::session::bag::{self, BagFrame, BagHeader};
 use crate::session::spec::{CreateSessionRequest, SessionSpec};
-use crate::storage::Acquired;
+use crate::storage::{Acquired, StorageError};
+use futures::Stream;
+
+/// Frames read from the store per page of an export.
+const EXPORT_PAGE: usize = 32;
 use sgnav_client::wire::DecisionPage;
 use std::sync::Arc;
 
@@ -95,6 +100,44 @@ impl Registry {
         // The lock is released: other sessions restore meanwhile, in their own actors.
         handle.ready().await;
         Ok(())
+    }
+
+    /// The session as a bag ([`crate::session::bag`]), from the store: the header, then
+    /// its frames read a page at a time as the stream is polled. The frames are those
+    /// stored when the export began (the header counts them), so a live session's bag is
+    /// consistent.
+    pub async fn export(
+        &self,
+        id: &str,
+    ) -> Result<impl Stream<Item = Result<Vec<u8>, StorageError>> + Send + 'static, SessionError>
+    {
+        let storage = self.storage.clone().ok_or(SessionError::NotRecorded)?;
+        let storage_err = |e: StorageError| SessionError::Storage(e.to_string());
+        let stored = storage
+            .session(id)
+            .await
+            .map_err(storage_err)?
+            .ok_or_else(|| SessionError::NotFound(id.to_string()))?;
+        let count = storage.frame_count(id).await.map_err(storage_err)?;
+        let header = bag::line(&BagHeader::new(&stored, count).map_err(storage_err)?)
+            .map_err(storage_err)?;
+        let id = id.to_string();
+        Ok(async_stream::try_stream! {
+            yield header;
+            let mut after = None;
+            let mut left = usize::try_from(count).unwrap_or(usize::MAX);
+            while left > 0 {
+                let page = storage.frames(&id, after, left.min(EXPORT_PAGE)).await?;
+                let Some(last) = page.last() else {
+                    break;
+                };
+                after = Some(last.seq);
+                left = left.saturating_sub(page.len());
+                for f in &page {
+                    yield bag::line(&BagFrame::new(f)?)?;
+                }
+            }
+        })
     }
 
     /// The session's handle, unless there is none or its actor found the session moved to
