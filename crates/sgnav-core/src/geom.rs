@@ -6,7 +6,7 @@
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 /// Pinhole intrinsics of a depth camera, in pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Intrinsics {
     pub width: u32,
     pub height: u32,
@@ -115,7 +115,7 @@ impl Pose {
 }
 
 /// Position and heading on the floor plane (metres, radians counter-clockwise from +x).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlanarPose {
     pub xy_m: [f32; 2],
     pub yaw_rad: f32,

@@ -26,14 +26,14 @@ use crate::vocab::{RELATIONS, canonical_relation};
 
 /// One batched edge prompt: "predict the most likely relationships between these pairs of
 /// objects". Answers come back in the same order, `None` where there is no relation.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RelationRequest {
     pub pairs: Vec<(String, String)>,
 }
 
 /// A batch of pairs handed to the caller; answer it with
 /// [`OnlineGraph::apply_relations`](super::OnlineGraph::apply_relations).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RelationBatch {
     pub id: u64,
     pub request: RelationRequest,
@@ -50,7 +50,7 @@ pub struct AppliedRelations {
     pub edges_kept: usize,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct EdgeRecord {
     pub source: u32,
     pub target: u32,
@@ -61,14 +61,14 @@ pub(crate) struct EdgeRecord {
 }
 
 /// The reasoner's answer for a pair, in the direction it was asked.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Answer {
     source: u32,
     target: u32,
     relation: Option<String>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Pending {
     id: u64,
     pairs: Vec<(u32, u32)>,
@@ -95,7 +95,7 @@ pub(crate) struct Context<'a> {
     pub relation_provenance: Provenance,
 }
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub(crate) struct EdgeStore {
     answers: BTreeMap<(u32, u32), Answer>,
     /// Answered partners of each object, for re-judging an object's edges.

@@ -17,7 +17,7 @@ use super::objects::ObjectStore;
 use super::union_find::DisjointSets;
 use super::vocab::Vocabulary;
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Group {
     pub id: u32,
     /// Sorted object ids, at least two.

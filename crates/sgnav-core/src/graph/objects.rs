@@ -110,7 +110,7 @@ impl Observation {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 struct LabelStat {
     count: u32,
     score_sum: f32,
@@ -131,7 +131,7 @@ impl ObjectTrack {
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub(crate) struct ObjectTrack {
     pub id: u32,
     labels: BTreeMap<String, LabelStat>,
@@ -240,7 +240,7 @@ pub(crate) struct FrameOutcome {
     pub changed_confirmed: Vec<u32>,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub(crate) struct ObjectStore {
     tracks: BTreeMap<u32, ObjectTrack>,
     hash: SpatialHash,

@@ -6,7 +6,7 @@ use super::scene_graph::{OnlineGraph, UNTYPED_ROOM};
 use sgnav_codec::Fnv1a;
 use std::collections::{BTreeMap, BTreeSet};
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct RoomLabel {
     pub(super) label: String,
     pub(super) confidence: f32,
@@ -20,7 +20,7 @@ pub(super) struct RoomLabel {
 
 /// "Which room type holds these objects?" for one room, asked when the room's object labels
 /// change. Answer it with [`OnlineGraph::apply_room_answer`].
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RoomQuestion {
     pub room_id: u32,
     /// Signature of `labels`: an answer lands only while the room still holds these.

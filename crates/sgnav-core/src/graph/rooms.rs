@@ -25,7 +25,7 @@ const MIN_WALL_SAMPLES: usize = 20;
 const MIN_WALL_COHERENCE: f32 = 0.3;
 
 /// A segmented room, as the graph needs it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RoomRegion {
     pub id: u32,
     pub cells: usize,
@@ -40,7 +40,7 @@ pub struct RoomRegion {
 
 /// The segmentation of the explored window, plus what long-edge checks read from the map at
 /// that time (which cells were obstacles), so edges can be verified between map updates.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub(crate) struct RoomMap {
     geometry: GridGeometry,
     rect: CellRect,

@@ -96,7 +96,7 @@ pub struct RoomView {
     pub objects: Vec<u32>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct RoomVote {
     pub(super) xy_m: [f32; 2],
     pub(super) room_type: String,

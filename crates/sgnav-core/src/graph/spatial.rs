@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 /// Inclusive range of hash cells `[x0, x1] x [y0, y1]`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct CellSpan {
     x0: i32,
     y0: i32,
@@ -18,7 +18,7 @@ impl CellSpan {
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub(crate) struct SpatialHash {
     cell_m: f32,
     /// Largest span per axis, so that a corrupt box cannot make one insert touch millions

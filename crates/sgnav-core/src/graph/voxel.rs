@@ -17,7 +17,7 @@ const AXIS_MASK: u64 = (1 << AXIS_BITS) - 1;
 pub(crate) type VoxelIndex = [i64; 3];
 
 /// Inclusive index bounds of a non-empty set.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct VoxelBounds {
     pub min: VoxelIndex,
     pub max: VoxelIndex,
@@ -84,7 +84,7 @@ fn mix(key: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct VoxelSet {
     /// Sorted, unique.
     keys: Vec<u64>,

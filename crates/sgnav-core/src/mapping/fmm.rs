@@ -168,7 +168,9 @@ const UNSET_T: f32 = f32::MAX;
 /// differ in the order cells are accepted, and so in float rounding and in the rare cell whose
 /// value depends on that order (see the module documentation and `accuracy_tests.rs` for the
 /// bound the tests hold them to).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub enum FmmSolver {
     /// Bucket queue with repairs ([`FmmWorkspace::compute_bucketed`]): the planner's default.
     #[default]

@@ -15,7 +15,7 @@ const MAX_INFLATION_RADIUS_CELLS: f32 = 100.0;
 pub const DEFAULT_INFLATION_RADIUS_M: f32 = 0.18;
 
 /// Size and resolution of a square grid.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GridSpec {
     pub size_cells: usize,
     pub cell_m: f32,
@@ -57,7 +57,7 @@ impl Cell {
 }
 
 /// Half-open rectangle of cells `[x0, x1) x [y0, y1)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CellRect {
     pub x0: usize,
     pub y0: usize,
@@ -105,7 +105,7 @@ impl CellRect {
 
 /// Where a grid of cells sits in the world; shared by the occupancy grid and plain masks so that
 /// planners can answer in metres whatever they planned on.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GridGeometry {
     pub width_cells: usize,
     pub height_cells: usize,
@@ -159,7 +159,7 @@ impl GridGeometry {
 }
 
 /// Square occupancy grid with sticky obstacles and an incrementally maintained inflation layer.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct OccupancyGrid {
     spec: GridSpec,
     geometry: GridGeometry,

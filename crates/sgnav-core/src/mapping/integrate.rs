@@ -24,7 +24,7 @@ pub struct DepthView<'a> {
     pub floor_z_m: f32,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct IntegrateParams {
     pub min_depth_m: f32,
     /// Readings at or beyond this are dropped: a sensor clipped at its range reports its maximum

@@ -1,7 +1,7 @@
 //! The navigator's decision for one frame. The service converts it field for field to the
 //! public contract (`sgnav_client::wire::Decision`).
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Action {
     MoveForward,
     TurnLeft,
@@ -120,7 +120,7 @@ pub struct GoalCandidate {
 
 /// A goal candidate the navigator gave up on at this frame, and why (e.g. re-perception
 /// did not reach its credibility threshold, or it was not seen again up close).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GoalRejection {
     pub node_id: String,
     pub label: String,
@@ -132,7 +132,7 @@ pub struct GoalRejection {
 
 /// Why a candidate was given up: the evidence did not make it credible (re-perception,
 /// sightings, misses), or the agent could not get to it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum RejectionCause {
     Verification,
     Unreachable,

@@ -26,7 +26,7 @@ pub const TARGET_REACHED_M: f32 = 0.35;
 const SAME_TARGET_M: f32 = 0.5;
 
 /// The frontier being driven to.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrontierTarget {
     pub point_m: [f32; 2],
     pub reason: String,
@@ -37,14 +37,38 @@ pub fn travel_term(distance_m: f32) -> f32 {
     2.0 * (1.0 - (distance_m.clamp(0.0, 11.6) - 1.6) / 10.0)
 }
 
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct FrontierSelector {
     policy: Policy,
     travel_weight: f32,
     min_frontier_distance_m: f32,
+    /// Saved as its seed, stream and word position (see [`rng_state`]).
+    #[serde(with = "rng_state")]
     rng: ChaCha8Rng,
     target: Option<FrontierTarget>,
     /// Targets given up (no path, or stuck on the way); frontier cells near them are skipped.
     blacklist: Vec<[f32; 2]>,
+}
+
+/// Serde for the selector's generator as its exact position: the 32-byte seed, the stream
+/// and the word position (32-bit words consumed since the start of the stream). A generator
+/// rebuilt from them yields the same numbers the saved one would have yielded next.
+mod rng_state {
+    use rand_chacha::ChaCha8Rng;
+    use rand_chacha::rand_core::SeedableRng;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(rng: &ChaCha8Rng, s: S) -> Result<S::Ok, S::Error> {
+        (rng.get_seed(), rng.get_stream(), rng.get_word_pos()).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<ChaCha8Rng, D::Error> {
+        let (seed, stream, word_pos) = <([u8; 32], u64, u128)>::deserialize(d)?;
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(stream);
+        rng.set_word_pos(word_pos);
+        Ok(rng)
+    }
 }
 
 impl FrontierSelector {
@@ -324,5 +348,32 @@ mod tests {
         };
         assert_eq!(picks(3), picks(3));
         assert_ne!(picks(3), picks(4));
+    }
+
+    #[test]
+    fn a_saved_generator_continues_where_it_stopped() {
+        // One-word draws before the save, so the saved position can be any word of the
+        // generator's buffered blocks (odd ones and block ends included); the draws after
+        // it mix one-word (`u32`) and two-word (`u64`) reads.
+        for words in [0usize, 1, 7, 16, 33, 64, 65, 1001] {
+            let mut a = FrontierSelector::new(Policy::RandomFrontier, 9, 0.0, 0.0);
+            for _ in 0..words {
+                let _: u32 = a.rng.r#gen();
+            }
+            let bytes = postcard::to_allocvec(&a).unwrap();
+            let mut b: FrontierSelector = postcard::from_bytes(&bytes).unwrap();
+            let next = |s: &mut FrontierSelector| {
+                (0..100)
+                    .map(|i| {
+                        if i % 3 == 0 {
+                            u64::from(s.rng.r#gen::<u32>())
+                        } else {
+                            s.rng.r#gen::<u64>()
+                        }
+                    })
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(next(&mut a), next(&mut b), "after {words} words");
+        }
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::graph::ObjectView;
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GoalObject {
     pub id: u32,
     pub node_id: String,

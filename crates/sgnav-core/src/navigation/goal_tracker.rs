@@ -67,7 +67,7 @@ pub const SAME_OBJECT_GAP_M: f32 = 0.5;
 /// The context support of a subgraph the reasoner knows nothing about (a 3 m distance).
 const NEUTRAL_SUPPORT: f32 = 1.0 / 3.0;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GoalParams {
     pub policy: Policy,
     /// Sightings a candidate needs to be believed (`fbe`, `random-frontier`, `sgnav-no-rp`).
@@ -82,7 +82,7 @@ pub struct GoalParams {
 }
 
 /// What one candidate's frames have said about it so far.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 struct Evidence {
     /// Frames that saw it or should have (sightings and misses).
     frames: u32,
@@ -123,7 +123,7 @@ impl Evidence {
     }
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Status {
     Open,
     /// Given up; `since` gathers the evidence that may re-open it.
@@ -133,20 +133,20 @@ enum Status {
     },
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Track {
     evidence: Evidence,
     status: Status,
 }
 
 /// Approach progress: the best distance so far and the steps since it improved.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Watchdog {
     best_m: f32,
     since: u32,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 enum State {
     Searching,
     Pursuing {
@@ -170,6 +170,7 @@ pub enum Assessment {
     GiveUp,
 }
 
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct GoalTracker {
     p: GoalParams,
     /// The goal as the graph labels objects (synonyms folded).

@@ -14,7 +14,7 @@ const COLLISION_MARK_RADIUS_M: f32 = 0.08;
 /// Forward steps without progress before the current target is given up.
 const STUCK_STEPS_BEFORE_GIVING_UP: usize = 3;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MapperParams {
     pub grid: GridSpec,
     pub integrate: IntegrateParams,
@@ -33,9 +33,14 @@ pub struct MapUpdate {
     pub stuck: bool,
 }
 
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct Mapper {
     p: MapperParams,
     grid: Option<OccupancyGrid>,
+    /// Scratch between frames only (a ray cache that is a function of the camera and the
+    /// stride, and per-column buffers refilled by every frame), so snapshots leave it out and
+    /// a restored mapper starts with an empty one.
+    #[serde(skip)]
     integrator: Integrator,
     stuck: StuckDetector,
     /// Pose and action of the previous frame, to judge its outcome.

@@ -25,7 +25,7 @@ use std::time::Instant;
 mod decide;
 
 /// Everything a navigator needs, resolved from the session spec and the configuration.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NavParams {
     pub goal_label: String,
     pub policy: Policy,

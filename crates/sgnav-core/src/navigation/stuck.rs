@@ -5,7 +5,7 @@
 use super::decision::Action;
 use crate::geom::{PlanarPose, distance_m};
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StuckParams {
     /// A forward step that moved less than this hit something.
     pub min_forward_progress_m: f32,
@@ -31,7 +31,7 @@ pub struct StuckReport {
     pub no_progress_steps: usize,
 }
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct StuckDetector {
     params: StuckParams,
     no_progress_steps: usize,

@@ -77,7 +77,7 @@ pub trait Reasoner: Send + Sync {
 /// An answer, whether it is final, and who gave it. A provisional answer (the embedded
 /// reasoner's, standing in while an LLM question is in flight or after it failed) is used
 /// for this frame and asked again on later ones.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Judged<T> {
     pub value: T,
     pub settled: bool,
@@ -95,7 +95,7 @@ impl<T> Judged<T> {
 }
 
 /// What a chain of thought concludes about a subgraph.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CotAnswer {
     /// Predicted distance from the subgraph to the goal; P_sub = 1 / distance.
     pub distance_m: f32,
@@ -106,7 +106,7 @@ pub struct CotAnswer {
 }
 
 /// One step of a chain of thought: what was asked and what came back.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CotStep {
     pub question: String,
     pub answer: String,

@@ -27,7 +27,7 @@ pub fn clamp_distance_m(d: f32) -> f32 {
 }
 
 /// The outcome of the chain of thought for one subgraph.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SubgraphScore {
     pub center: String,
     pub center_label: String,
@@ -48,7 +48,7 @@ pub struct SubgraphScore {
 }
 
 /// Per-session cache of chain-of-thought answers and the count of reasoner questions.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct CotCache {
     answers: BTreeMap<u64, super::Judged<CotAnswer>>,
     /// Chains of thought run for a new signature (each is four questions in the paper's
