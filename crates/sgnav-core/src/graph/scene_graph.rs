@@ -121,7 +121,7 @@ pub struct OnlineGraph {
     pub(super) room_of: BTreeMap<u32, u32>,
     pub(super) room_labels: BTreeMap<u32, RoomLabel>,
     pub(super) votes: VecDeque<RoomVote>,
-    segmented_area_m2: Option<f32>,
+    pub(super) segmented_area_m2: Option<f32>,
     pub(super) room_type_requests: u64,
     /// Room questions not taken yet, and those taken whose answer is not settled, by room.
     pub(super) room_questions: BTreeMap<u32, RoomQuestion>,

@@ -443,6 +443,49 @@ impl OccupancyGrid {
             + std::mem::size_of::<Self>()
     }
 
+    /// Whether a grid rebuilt from saved bytes (navigator snapshots) has the shape
+    /// [`OccupancyGrid::with_inflation`] gives a grid of its spec and radius: a valid spec,
+    /// square geometry of that size and cell, both layers `size_cells²` long, the inflation
+    /// disk of its radius, counters and the explored box within the grid. The cell contents
+    /// are not checked.
+    pub(crate) fn check_shape(&self) -> Result<(), &'static str> {
+        let spec = self.spec;
+        if spec.size_cells == 0 || spec.size_cells > MAX_SIZE_CELLS {
+            return Err("grid size out of range");
+        }
+        if !(spec.cell_m.is_finite() && spec.cell_m > 0.0) {
+            return Err("grid cell size not finite and positive");
+        }
+        let g = self.geometry;
+        if g.width_cells != spec.size_cells
+            || g.height_cells != spec.size_cells
+            || g.cell_m.to_bits() != spec.cell_m.to_bits()
+            || !g.origin_xy_m.iter().all(|v| v.is_finite())
+        {
+            return Err("grid geometry does not match its spec");
+        }
+        let n = spec.size_cells * spec.size_cells;
+        if self.cells.len() != n || self.obstacle_near.len() != n {
+            return Err("grid layers are not size_cells² long");
+        }
+        let radius_cells = self.inflation_radius_m / spec.cell_m;
+        if !(radius_cells.is_finite() && radius_cells >= 0.0)
+            || radius_cells > MAX_INFLATION_RADIUS_CELLS
+            || self.disk != disk_offsets(radius_cells)
+        {
+            return Err("grid inflation disk does not match its radius");
+        }
+        if self.explored > n || self.obstacles > n {
+            return Err("grid counters exceed its cells");
+        }
+        if self.explored_box.is_some_and(|b| {
+            b.x0 > b.x1 || b.y0 > b.y1 || b.x1 > spec.size_cells || b.y1 > spec.size_cells
+        }) {
+            return Err("grid explored box outside the grid");
+        }
+        Ok(())
+    }
+
     fn grow_box(&mut self, ix: usize, iy: usize) {
         self.explored_box = Some(match self.explored_box {
             Some(b) => b.including(ix, iy),

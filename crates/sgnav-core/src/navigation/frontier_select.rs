@@ -88,6 +88,17 @@ impl FrontierSelector {
         }
     }
 
+    /// Whether a selector rebuilt from a snapshot has the policy, weights and generator seed
+    /// of `fresh`, a new one from the same navigator parameters (its generator's position
+    /// and its target and blacklist are state, not setup).
+    pub(crate) fn same_setup(&self, fresh: &FrontierSelector) -> bool {
+        self.policy == fresh.policy
+            && self.travel_weight.to_bits() == fresh.travel_weight.to_bits()
+            && self.min_frontier_distance_m.to_bits() == fresh.min_frontier_distance_m.to_bits()
+            && self.rng.get_seed() == fresh.rng.get_seed()
+            && self.rng.get_stream() == fresh.rng.get_stream()
+    }
+
     pub fn target(&self) -> Option<&FrontierTarget> {
         self.target.as_ref()
     }
@@ -374,6 +385,7 @@ mod tests {
                     .collect::<Vec<_>>()
             };
             assert_eq!(next(&mut a), next(&mut b), "after {words} words");
+            assert!(b.same_setup(&FrontierSelector::new(Policy::RandomFrontier, 9, 0.0, 0.0)));
         }
     }
 }

@@ -203,6 +203,12 @@ impl GoalTracker {
         }
     }
 
+    /// Whether a tracker rebuilt from a snapshot has the parameters and goal label of
+    /// `fresh`, a new one from the same navigator parameters.
+    pub(crate) fn same_setup(&self, fresh: &GoalTracker) -> bool {
+        self.p == fresh.p && self.goal_label == fresh.goal_label
+    }
+
     /// Reads this frame's goal-labelled objects (confirmed or not) from the graph.
     pub fn refresh(&mut self, graph: &OnlineGraph) {
         let goal = &self.goal_label;

@@ -65,6 +65,28 @@ impl Mapper {
         self.grid.as_ref()
     }
 
+    /// Checks a mapper rebuilt from a snapshot against `fresh`, a new one from the same
+    /// navigator parameters: the same parameters (its own and its stuck detector's), and a
+    /// grid, if any, of the shape those parameters give
+    /// (see [`OccupancyGrid::check_shape`]).
+    pub(crate) fn check_saved(&self, fresh: &Mapper) -> Result<(), &'static str> {
+        if self.p != fresh.p || self.stuck.params() != fresh.stuck.params() {
+            return Err("mapper parameters differ from the navigator's");
+        }
+        let Some(grid) = &self.grid else {
+            return Ok(());
+        };
+        grid.check_shape()?;
+        let spec = grid.spec();
+        if spec.size_cells != self.p.grid.size_cells
+            || spec.cell_m.to_bits() != self.p.grid.cell_m.to_bits()
+            || grid.inflation_radius_m().to_bits() != self.p.agent_radius_m.to_bits()
+        {
+            return Err("grid spec or inflation differs from the mapper's parameters");
+        }
+        Ok(())
+    }
+
     /// Remembers the action decided at `pose`, to judge its outcome on the next frame.
     pub fn record_action(&mut self, pose: PlanarPose, action: Action) {
         self.last = Some((pose, action));

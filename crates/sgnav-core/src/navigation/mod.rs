@@ -28,5 +28,7 @@ pub use decision::{
 };
 pub use goal::{GoalObject, best_candidate};
 pub use map_render::MapSketch;
-pub use navigator::{Ingested, MapImage, NavParams, Navigator};
+pub use navigator::{
+    Ingested, MapImage, NavParams, Navigator, SNAPSHOT_FORMAT_VERSION, SnapshotError,
+};
 pub use policy::{OptionError, Policy, Reasoner};

@@ -23,6 +23,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 mod decide;
+mod snapshot;
+
+pub use snapshot::{SNAPSHOT_FORMAT_VERSION, SnapshotError};
 
 /// Everything a navigator needs, resolved from the session spec and the configuration.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

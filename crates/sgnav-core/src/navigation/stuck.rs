@@ -70,6 +70,10 @@ impl StuckDetector {
         }
     }
 
+    pub fn params(&self) -> StuckParams {
+        self.params
+    }
+
     /// Call on a new target, so a previous target's failures do not count against it.
     pub fn reset(&mut self) {
         self.no_progress_steps = 0;
