@@ -15,7 +15,7 @@ const MAX_INFLATION_RADIUS_CELLS: f32 = 100.0;
 pub const DEFAULT_INFLATION_RADIUS_M: f32 = 0.18;
 
 /// Size and resolution of a square grid.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GridSpec {
     pub size_cells: usize,
     pub cell_m: f32,
@@ -57,7 +57,7 @@ impl Cell {
 }
 
 /// Half-open rectangle of cells `[x0, x1) x [y0, y1)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CellRect {
     pub x0: usize,
     pub y0: usize,
@@ -105,7 +105,7 @@ impl CellRect {
 
 /// Where a grid of cells sits in the world; shared by the occupancy grid and plain masks so that
 /// planners can answer in metres whatever they planned on.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GridGeometry {
     pub width_cells: usize,
     pub height_cells: usize,
@@ -159,7 +159,7 @@ impl GridGeometry {
 }
 
 /// Square occupancy grid with sticky obstacles and an incrementally maintained inflation layer.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct OccupancyGrid {
     spec: GridSpec,
     geometry: GridGeometry,
@@ -441,6 +441,49 @@ impl OccupancyGrid {
             + self.obstacle_near.capacity() * std::mem::size_of::<u16>()
             + self.disk.capacity() * std::mem::size_of::<(i32, i32)>()
             + std::mem::size_of::<Self>()
+    }
+
+    /// Whether a grid rebuilt from saved bytes (navigator snapshots) has the shape
+    /// [`OccupancyGrid::with_inflation`] gives a grid of its spec and radius: a valid spec,
+    /// square geometry of that size and cell, both layers `size_cells²` long, the inflation
+    /// disk of its radius, counters and the explored box within the grid. The cell contents
+    /// are not checked.
+    pub(crate) fn check_shape(&self) -> Result<(), &'static str> {
+        let spec = self.spec;
+        if spec.size_cells == 0 || spec.size_cells > MAX_SIZE_CELLS {
+            return Err("grid size out of range");
+        }
+        if !(spec.cell_m.is_finite() && spec.cell_m > 0.0) {
+            return Err("grid cell size not finite and positive");
+        }
+        let g = self.geometry;
+        if g.width_cells != spec.size_cells
+            || g.height_cells != spec.size_cells
+            || g.cell_m.to_bits() != spec.cell_m.to_bits()
+            || !g.origin_xy_m.iter().all(|v| v.is_finite())
+        {
+            return Err("grid geometry does not match its spec");
+        }
+        let n = spec.size_cells * spec.size_cells;
+        if self.cells.len() != n || self.obstacle_near.len() != n {
+            return Err("grid layers are not size_cells² long");
+        }
+        let radius_cells = self.inflation_radius_m / spec.cell_m;
+        if !(radius_cells.is_finite() && radius_cells >= 0.0)
+            || radius_cells > MAX_INFLATION_RADIUS_CELLS
+            || self.disk != disk_offsets(radius_cells)
+        {
+            return Err("grid inflation disk does not match its radius");
+        }
+        if self.explored > n || self.obstacles > n {
+            return Err("grid counters exceed its cells");
+        }
+        if self.explored_box.is_some_and(|b| {
+            b.x0 > b.x1 || b.y0 > b.y1 || b.x1 > spec.size_cells || b.y1 > spec.size_cells
+        }) {
+            return Err("grid explored box outside the grid");
+        }
+        Ok(())
     }
 
     fn grow_box(&mut self, ix: usize, iy: usize) {

@@ -14,7 +14,7 @@ const COLLISION_MARK_RADIUS_M: f32 = 0.08;
 /// Forward steps without progress before the current target is given up.
 const STUCK_STEPS_BEFORE_GIVING_UP: usize = 3;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MapperParams {
     pub grid: GridSpec,
     pub integrate: IntegrateParams,
@@ -33,9 +33,14 @@ pub struct MapUpdate {
     pub stuck: bool,
 }
 
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct Mapper {
     p: MapperParams,
     grid: Option<OccupancyGrid>,
+    /// Scratch between frames only (a ray cache that is a function of the camera and the
+    /// stride, and per-column buffers refilled by every frame), so snapshots leave it out and
+    /// a restored mapper starts with an empty one.
+    #[serde(skip)]
     integrator: Integrator,
     stuck: StuckDetector,
     /// Pose and action of the previous frame, to judge its outcome.
@@ -58,6 +63,28 @@ impl Mapper {
 
     pub fn grid(&self) -> Option<&OccupancyGrid> {
         self.grid.as_ref()
+    }
+
+    /// Checks a mapper rebuilt from a snapshot against `fresh`, a new one from the same
+    /// navigator parameters: the same parameters (its own and its stuck detector's), and a
+    /// grid, if any, of the shape those parameters give
+    /// (see [`OccupancyGrid::check_shape`]).
+    pub(crate) fn check_saved(&self, fresh: &Mapper) -> Result<(), &'static str> {
+        if self.p != fresh.p || self.stuck.params() != fresh.stuck.params() {
+            return Err("mapper parameters differ from the navigator's");
+        }
+        let Some(grid) = &self.grid else {
+            return Ok(());
+        };
+        grid.check_shape()?;
+        let spec = grid.spec();
+        if spec.size_cells != self.p.grid.size_cells
+            || spec.cell_m.to_bits() != self.p.grid.cell_m.to_bits()
+            || grid.inflation_radius_m().to_bits() != self.p.agent_radius_m.to_bits()
+        {
+            return Err("grid spec or inflation differs from the mapper's parameters");
+        }
+        Ok(())
     }
 
     /// Remembers the action decided at `pose`, to judge its outcome on the next frame.
