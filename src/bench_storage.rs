@@ -352,15 +352,37 @@ pub async fn run(args: &BenchArgs) -> anyhow::Result<()> {
         counter(&metrics, "sgnav_storage_frames_total") / commits.max(1.0)
     );
 
-    // Recovery: one long session with a few hundred objects, then a restart.
-    let db = TempDb::new("recovery")?;
+    // Recovery: one long session with a few hundred objects, then a restart; replaying
+    // every frame, then from the latest snapshot.
     let many = many_detections();
     let rich = frame_body_tails(&frames, |_| many.clone());
-    let server = Running::start(&db.url(), 1).await?;
-    let ids = create_sessions(&client, &server.base, 1, None).await?;
+    let n = args.recovery_frames.max(1);
+    let every = Config::default().storage.snapshot_every_frames;
+    recovery(&client, &rich, n, 0).await?;
+    recovery(&client, &rich, n, every).await?;
+    Ok(())
+}
+
+/// One session of `n` frames (bodies from `rich`), a restart, and the time to the first
+/// answer after it, with a snapshot every `snapshot_every` frames (0: none, so every
+/// frame is replayed); prints the line and the snapshot sizes.
+async fn recovery(
+    client: &reqwest::Client,
+    rich: &[String],
+    n: u64,
+    snapshot_every: u64,
+) -> anyhow::Result<()> {
+    let db = TempDb::new(&format!("recovery-{snapshot_every}"))?;
+    let start = |url: String| {
+        Running::with(move |cfg| {
+            cfg.storage.url = url;
+            cfg.storage.snapshot_every_frames = snapshot_every;
+        })
+    };
+    let server = start(db.url()).await?;
+    let ids = create_sessions(client, &server.base, 1, None).await?;
     let id = ids.first().cloned().unwrap_or_default();
     let url = format!("{}/v1/sessions/{id}/frames", server.base);
-    let n = args.recovery_frames.max(1);
     let mut last_body = String::new();
     for seq in 0..n {
         let tail = rich
@@ -392,8 +414,11 @@ pub async fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 .count()
         })
         .unwrap_or(0);
+    let metrics = server.metrics(client).await?;
     server.stop().await?;
-    let server = Running::start(&db.url(), 1).await?;
+    let snapshots = counter(&metrics, "sgnav_storage_snapshots_total");
+    let snapshot_bytes = counter(&metrics, "sgnav_storage_snapshot_bytes_total");
+    let server = start(db.url()).await?;
     let url = format!("{}/v1/sessions/{id}/frames", server.base);
     let t = Instant::now();
     let resp = client
@@ -404,11 +429,22 @@ pub async fn run(args: &BenchArgs) -> anyhow::Result<()> {
         .await?;
     let restore_ms = t.elapsed().as_secs_f64() * 1e3;
     let status = resp.status();
+    let after = server.metrics(client).await?;
     server.stop().await?;
     let map_cells = Config::default().map.size_cells;
+    let how = if counter(&after, "sgnav_restored_from_snapshots_total") > 0.0 {
+        format!(
+            "from a snapshot (one every {snapshot_every} frames; {snapshots:.0} taken, {:.0} bytes each on average, compressed)",
+            snapshot_bytes / snapshots.max(1.0)
+        )
+    } else {
+        format!(
+            "replaying all {n} frames ({:.2} ms per frame)",
+            restore_ms / n as f64
+        )
+    };
     println!(
-        "recovery: {n} frames, {objects} objects, {map_cells}x{map_cells} map: first answer after restart {restore_ms:.0} ms ({:.2} ms per replayed frame), status {status}",
-        restore_ms / n as f64
+        "recovery: {n} frames, {objects} objects, {map_cells}x{map_cells} map: first answer after restart {restore_ms:.0} ms, {how}, status {status}"
     );
     Ok(())
 }

@@ -40,10 +40,15 @@ pub struct Metrics {
     pub sessions_created: Counter,
     pub sessions_closed: Family<OutcomeLabels, Counter>,
     pub actor_panics: Counter,
-    /// Sessions rebuilt from the store by replaying their frames.
+    /// Sessions rebuilt from the store.
     pub restored_sessions: Counter,
     /// Replayed decisions that differed (timings aside) from the stored ones.
     pub restore_divergences: Counter,
+    /// Restores that started from a stored snapshot instead of the first frame.
+    pub restored_from_snapshots: Counter,
+    /// Stored snapshots a restore could not use (another format or configuration): the
+    /// session was replayed from its first frame instead.
+    pub snapshot_fallbacks: Counter,
     /// The session store's writer (`sgnav_storage_*`).
     pub storage: crate::storage::StorageStats,
     /// The shared LLM pool's families (`sgnav_llm_*`).
@@ -78,6 +83,8 @@ impl Metrics {
         let actor_panics = Counter::default();
         let restored_sessions = Counter::default();
         let restore_divergences = Counter::default();
+        let restored_from_snapshots = Counter::default();
+        let snapshot_fallbacks = Counter::default();
         registry.register("frames", "Frames received, by outcome", frames.clone());
         registry.register("decisions", "Decisions returned", decisions.clone());
         registry.register(
@@ -112,13 +119,23 @@ impl Metrics {
         );
         registry.register(
             "restored_sessions",
-            "Sessions rebuilt from the store by replaying their frames",
+            "Sessions rebuilt from the store (from a snapshot and the frames after it, or by replaying every frame)",
             restored_sessions.clone(),
         );
         registry.register(
             "restore_divergences",
             "Replayed decisions that differed from the stored ones (timings aside)",
             restore_divergences.clone(),
+        );
+        registry.register(
+            "restored_from_snapshots",
+            "Restores that started from a stored snapshot and replayed only the frames after it",
+            restored_from_snapshots.clone(),
+        );
+        registry.register(
+            "snapshot_fallbacks",
+            "Stored snapshots a restore could not use (replayed from the first frame instead)",
+            snapshot_fallbacks.clone(),
         );
         let storage = crate::storage::StorageStats::default();
         storage.register(&mut registry);
@@ -139,6 +156,8 @@ impl Metrics {
             actor_panics,
             restored_sessions,
             restore_divergences,
+            restored_from_snapshots,
+            snapshot_fallbacks,
             storage,
         }
     }

@@ -68,7 +68,7 @@ pub enum ReplayError {
     #[error("{0}")]
     Store(String),
     #[error(
-        "this session used reasoner llm; LLM answers are not recorded, so it cannot be replayed offline"
+        "this session used reasoner llm; its LLM answers are not in the bag, so it cannot be replayed offline"
     )]
     NeedsLlm,
     #[error("the session cannot be replayed: {0}")]

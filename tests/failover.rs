@@ -167,6 +167,8 @@ async fn a_killed_and_a_paused_node_lose_no_frame_and_never_share_a_session() {
                 &[
                     ("SGNAV__STORAGE__NODE_ID", &name),
                     ("SGNAV__STORAGE__LEASE_S", LEASE_S),
+                    // Taken-over sessions restore from a snapshot.
+                    ("SGNAV__STORAGE__SNAPSHOT_EVERY_FRAMES", "8"),
                 ],
             );
             Node {

@@ -25,18 +25,35 @@ use std::time::Duration;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_restart_restores_the_session_and_a_resent_frame_gets_the_same_bytes() {
     let (url, dir) = sqlite_url("restart");
-    restart_case(url).await;
+    restart_case(url, 0).await;
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// As above, from the snapshot taken after frame 9 (every 5 frames) plus frames 10 and 11.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_from_a_snapshot_restores_the_session_exactly() {
+    let (url, dir) = sqlite_url("restart-snapshot");
+    restart_case(url, 5).await;
     let _ = std::fs::remove_dir_all(dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn postgres_a_restart_restores_the_session_and_a_resent_frame_gets_the_same_bytes() {
     if let Some(url) = postgres_url() {
-        restart_case(url).await;
+        restart_case(url, 0).await;
     }
 }
 
-async fn restart_case(url: String) {
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_a_restart_from_a_snapshot_restores_the_session_exactly() {
+    if let Some(url) = postgres_url() {
+        restart_case(url, 5).await;
+    }
+}
+
+/// Twelve frames, a restart, the last frame re-sent, twelve more; with `snapshot_every`
+/// above 0 the session is restored from its latest snapshot.
+async fn restart_case(url: String, snapshot_every: u64) {
     let room = Room::simple();
     let client = reqwest::Client::new();
     let body = bed_session_body("sgnav", 200);
@@ -44,7 +61,12 @@ async fn restart_case(url: String) {
 
     let ref_run = reference_run(&client, &body, &room, start(), 24).await;
 
-    let with_store = |url: String| move |c: &mut sgnav::config::Config| c.storage.url = url;
+    let with_store = |url: String| {
+        move |c: &mut sgnav::config::Config| {
+            c.storage.url = url;
+            c.storage.snapshot_every_frames = snapshot_every;
+        }
+    };
     let first = TestServer::start(with_store(url.clone())).await;
     let id = session_id(&client, &first, &body).await;
     let mut robot = start();
@@ -68,6 +90,17 @@ async fn restart_case(url: String) {
     let info = second.get_json(&format!("/v1/sessions/{id}")).await;
     assert_eq!(info["last_seq"], 11);
     assert_eq!(info["frames"], 12);
+    // The history holds every decision, those before the snapshot included.
+    let page = second
+        .get_json(&format!("/v1/sessions/{id}/decisions?limit=100"))
+        .await;
+    let seqs: Vec<u64> = page["decisions"]
+        .as_array()
+        .expect("decisions")
+        .iter()
+        .map(|d| d["decision"]["seq"].as_u64().expect("seq"))
+        .collect();
+    assert_eq!(seqs, (0..12).collect::<Vec<_>>(), "the restored history");
     let after = drive_range(&client, &second, &id, &room, &mut robot, 12, 24).await;
 
     let run: Vec<Value> = before
@@ -87,6 +120,15 @@ async fn restart_case(url: String) {
     );
     assert_eq!(
         common::metric(&metrics, "sgnav_restore_divergences_total"),
+        Some(0.0)
+    );
+    assert_eq!(
+        common::metric(&metrics, "sgnav_restored_from_snapshots_total"),
+        Some(if snapshot_every > 0 { 1.0 } else { 0.0 }),
+        "restored from a snapshot"
+    );
+    assert_eq!(
+        common::metric(&metrics, "sgnav_snapshot_fallbacks_total"),
         Some(0.0)
     );
 
@@ -147,6 +189,8 @@ async fn restart_case(url: String) {
 }
 
 const CRASH_SESSIONS: usize = 20;
+/// Snapshots every 4 frames: restores start from one (kills land mid-snapshot too).
+const CRASH_ENV: &[(&str, &str)] = &[("SGNAV__STORAGE__SNAPSHOT_EVERY_FRAMES", "4")];
 const CRASH_FRAMES: u64 = 24;
 const MIN_KILLS: usize = 20;
 
@@ -210,7 +254,7 @@ async fn crash_case(url: String) {
 
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
-    let mut server = spawn_node(port, &url, &[]);
+    let mut server = spawn_node(port, &url, CRASH_ENV);
     wait_ready(&client, &base).await;
     let ids = create_sessions(&client, &base, &body, CRASH_SESSIONS).await;
     let acks = Arc::new(AtomicU64::new(0));
@@ -245,7 +289,7 @@ async fn crash_case(url: String) {
         server.start_kill().expect("SIGKILL");
         let _ = server.wait().await;
         kills += 1;
-        server = spawn_node(port, &url, &[]);
+        server = spawn_node(port, &url, CRASH_ENV);
         wait_ready(&client, &base).await;
     }
     let streaming_kills = kills;
@@ -259,7 +303,7 @@ async fn crash_case(url: String) {
         server.start_kill().expect("SIGKILL");
         let _ = server.wait().await;
         kills += 1;
-        server = spawn_node(port, &url, &[]);
+        server = spawn_node(port, &url, CRASH_ENV);
         wait_ready(&client, &base).await;
         let id = &ids[kills % ids.len()];
         let info: Value = client
@@ -415,6 +459,49 @@ async fn ownership_survives_a_restart() {
     let mine = get(R1).await.expect("get");
     assert_eq!(mine.status(), 200);
     assert_eq!(mine.json::<Value>().await.expect("json")["owner"], "r1");
+    second.stop().await.expect("stop second");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A snapshot taken under other navigation parameters (the configuration changed between
+/// the runs) is not used: the session is replayed from its first frame instead, and the
+/// fallback is counted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_snapshot_from_another_configuration_falls_back_to_a_full_replay() {
+    let (url, dir) = sqlite_url("snapshot-fallback");
+    let room = Room::simple();
+    let client = reqwest::Client::new();
+    let body = bed_session_body("sgnav", 200);
+    let config = |url: String, goal_min_score: f64| {
+        move |c: &mut sgnav::config::Config| {
+            c.storage.url = url;
+            c.storage.snapshot_every_frames = 3;
+            c.navigation.goal_min_score = goal_min_score;
+        }
+    };
+    let defaults = sgnav::config::Config::default().navigation.goal_min_score;
+    let first = TestServer::start(config(url.clone(), defaults)).await;
+    let id = session_id(&client, &first, &body).await;
+    let mut robot = Robot::new([1.0, 1.0], 0.3);
+    drive_range(&client, &first, &id, &room, &mut robot, 0, 8).await;
+    first.stop().await.expect("stop first");
+
+    let second = TestServer::start(config(url.clone(), defaults * 0.5)).await;
+    let info = second.get_json(&format!("/v1/sessions/{id}")).await;
+    assert_eq!(info["frames"], 8, "restored: {info}");
+    let metrics = second.get_text("/metrics").await;
+    assert_eq!(
+        common::metric(&metrics, "sgnav_snapshot_fallbacks_total"),
+        Some(1.0)
+    );
+    assert_eq!(
+        common::metric(&metrics, "sgnav_restored_from_snapshots_total"),
+        Some(0.0)
+    );
+    assert_eq!(
+        common::metric(&metrics, "sgnav_restored_sessions_total"),
+        Some(1.0)
+    );
     second.stop().await.expect("stop second");
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -9,9 +9,12 @@
 //! compute thread can borrow it; the actor runs one job at a time and reads the
 //! navigator's counters only between jobs, so the lock is never contended.
 
+mod durable;
 #[cfg(feature = "fault-injection")]
 pub mod fault;
 mod replay;
+
+pub(crate) use replay::{Restore, Stored};
 mod step;
 mod views;
 
@@ -21,7 +24,7 @@ use super::reads::Reads;
 use super::spec::SessionSpec;
 use crate::compute::ComputePool;
 use crate::metrics::{DecisionLabels, Metrics, OutcomeLabels};
-use crate::storage::{FrameRecord, Storage, StorageError, StoredFrame};
+use crate::storage::{FrameRecord, Storage, StorageError};
 use sgnav_client::wire::{Decision, DecisionRecord, Mode, SceneGraph, SessionOutcome, TargetKind};
 use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{Frame, Limits};
@@ -66,6 +69,9 @@ pub(crate) struct Actor {
     pub compute: ComputePool,
     /// The navigator's reasoner when it is the LLM one: the actor waits on it.
     pub llm: Option<Arc<crate::llm::LlmReasoner>>,
+    /// Between the navigator and the LLM reasoner: records what each frame's step took
+    /// from it, and answers a restored frame's step from its record.
+    pub tape: Option<Arc<crate::session::tape::TapeReasoner>>,
     pub sync_timeout: Duration,
     pub decision_deadline: Duration,
     pub metrics: Arc<Metrics>,
@@ -90,8 +96,13 @@ pub(crate) struct Actor {
     /// A decision computed but not yet durable (its commit failed): it is made durable,
     /// and only then sent, before any later frame is taken.
     pub pending: Option<Pending>,
-    /// Frames to replay before the first command: a session restored from the store.
-    pub restore: Vec<StoredFrame>,
+    /// What to restore before the first command: a session restored from the store.
+    pub restore: Option<replay::Restore>,
+    /// A snapshot of the navigator is stored after this many acknowledged frames (0:
+    /// never).
+    pub snapshot_every: u64,
+    /// Frames acknowledged since the last snapshot.
+    pub since_snapshot: u64,
     /// Set once the restored frames are replayed (true from the start for a new session).
     pub ready: watch::Sender<bool>,
     /// Perception limits, for decoding restored frames as the registry decoded them.
@@ -174,7 +185,7 @@ impl Actor {
         if let Some((_, g)) = &self.graph {
             self.history.record_graph(&self.id, g.clone());
         }
-        if !self.restore.is_empty() {
+        if self.restore.is_some() {
             self.replay_restored(&cancel, &shutdown).await;
         }
         self.publish_failure();
@@ -280,29 +291,8 @@ impl Actor {
                 self.publish_failure();
                 // The client may have gone away; the decision is kept for a replay.
                 let _ = reply.send(result);
+                self.maybe_snapshot().await;
             }
-        }
-    }
-
-    fn is_moved(&self) -> bool {
-        self.moved.load(std::sync::atomic::Ordering::SeqCst)
-    }
-
-    fn moved_error(&self) -> SessionError {
-        SessionError::OwnedElsewhere {
-            id: self.id.to_string(),
-            node: "another node".to_string(),
-            retry_after_s: 1,
-        }
-    }
-
-    /// The error for a write the store refused: a fenced one marks the session moved.
-    fn store_refused(&self, e: StorageError) -> SessionError {
-        if let StorageError::Fenced { .. } = e {
-            self.moved.store(true, std::sync::atomic::Ordering::SeqCst);
-            self.moved_error()
-        } else {
-            SessionError::Storage(e.to_string())
         }
     }
 
@@ -337,30 +327,6 @@ impl Actor {
             i.error = Some(reason.clone());
         });
         self.failed_error(&reason)
-    }
-
-    /// Makes a pending decision durable; on success it is published and becomes `last`.
-    async fn flush_pending(&mut self) -> Result<Option<Arc<Decision>>, SessionError> {
-        let Some(p) = self.pending.take() else {
-            return Ok(None);
-        };
-        let Some(storage) = &self.storage else {
-            return Ok(None);
-        };
-        match storage.append_frame(p.record.clone()).await {
-            Ok(()) => {
-                // The navigator has not moved since this decision (a pending one blocks
-                // every later frame), so the views built now are its views.
-                let views = self.views(Some(p.decision.step)).await;
-                self.publish(p.decision.clone(), p.place, true, views);
-                Ok(Some(p.decision))
-            }
-            Err(e @ StorageError::Fenced { .. }) => Err(self.store_refused(e)),
-            Err(e) => {
-                self.pending = Some(p);
-                Err(self.store_refused(e))
-            }
-        }
     }
 
     async fn on_frame(
@@ -400,7 +366,14 @@ impl Actor {
             }
         }
         let started = Instant::now();
-        let (mut decision, place, views) = self.compute(frame, cancel, shutdown).await?;
+        let step::Computed {
+            mut decision,
+            place,
+            views,
+            reasons,
+        } = self.compute(frame, cancel, shutdown).await?;
+        // What the step took from the reasoner, for an exact restore (LLM sessions).
+        let tape = self.tape.as_ref().map(|t| t.take(reasons));
         decision.timings_ms.decode = decode_ms;
         decision.timings_ms.total = decode_ms + ms_since(started);
         self.metrics.observe_stage("map", decision.timings_ms.map);
@@ -419,8 +392,9 @@ impl Actor {
                 heading_rad: place.heading_rad,
                 decision: decision.as_ref().clone(),
             };
-            let record = FrameRecord::new(&self.id, self.epoch, &frame_pb, &kept, now)
-                .map_err(|e| SessionError::Storage(e.to_string()))?;
+            let record =
+                FrameRecord::new(&self.id, self.epoch, &frame_pb, &kept, tape.as_ref(), now)
+                    .map_err(|e| SessionError::Storage(e.to_string()))?;
             let commit_started = Instant::now();
             let written = storage.append_frame(record.clone()).await;
             self.metrics
@@ -440,6 +414,7 @@ impl Actor {
             }
         }
         self.publish(decision.clone(), place, true, Some(views));
+        self.since_snapshot += 1;
         Ok(decision)
     }
 

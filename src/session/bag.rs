@@ -5,8 +5,9 @@
 //! - then one [`BagFrame`] per acknowledged frame, in `seq` order: the frame exactly as the
 //!   store keeps it (the wire protobuf `Frame`, base64) and the decision it got.
 //!
-//! LLM answers are not in the bag (the store does not keep them yet), so a `reasoner: llm`
-//! session cannot be replayed from it; the header says which reasoner a session used.
+//! The reasoner tapes the store keeps for `reasoner: llm` sessions are not in the bag yet,
+//! so such a session cannot be replayed from it; the header's request says which reasoner
+//! a session used.
 
 use crate::storage::{StorageError, StoredFrame, StoredSession};
 use base64::Engine;

@@ -8,6 +8,7 @@ pub mod history;
 mod reads;
 mod registry;
 pub mod spec;
+pub mod tape;
 
 #[cfg(feature = "fault-injection")]
 pub use actor::fault::{

@@ -11,17 +11,20 @@ mod lookups;
 mod restore;
 mod seats;
 
-use super::actor::{Actor, Command, SessionEvent, SessionInfo, SessionState, unix_now_s};
+use super::actor::{
+    Actor, Command, Restore, SessionEvent, SessionInfo, SessionState, Stored, unix_now_s,
+};
 use super::error::SessionError;
 use super::history::{GraphLookupError, HistoryStore, MapSnapshot, MemoryHistory};
 use super::reads::{PublishedMap, Reads};
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
+use super::tape::TapeReasoner;
 use crate::compute::ComputePool;
 use crate::config::Config;
 use crate::llm::LlmPool;
 use crate::llm::LlmReasoner;
 use crate::metrics::{Metrics, OutcomeLabels};
-use crate::storage::{SessionRecord, Storage, StoredFrame};
+use crate::storage::{SessionRecord, Storage};
 use dashmap::DashMap;
 use seats::{Seat, SeatLimits, Seats};
 use sgnav_core::navigation::Navigator;
@@ -328,7 +331,7 @@ impl Registry {
                 seat,
                 epoch: 1,
             },
-            Vec::new(),
+            None,
         )?;
         self.metrics.sessions_created.inc();
         tracing::info!(session_id = %info.session_id, goal = %info.goal, "session created");
@@ -341,7 +344,7 @@ impl Registry {
         id: Arc<str>,
         spec: Arc<SessionSpec>,
         started: Started<'_>,
-        restore: Vec<StoredFrame>,
+        restore: Option<Stored>,
     ) -> Result<SessionInfo, CreateError> {
         let Started {
             created_at_s,
@@ -374,7 +377,7 @@ impl Registry {
         };
         let (tx, rx) = mpsc::channel(self.cfg.session.mailbox_capacity);
         let (info_tx, info_rx) = watch::channel(info.clone());
-        let (ready_tx, ready_rx) = watch::channel(restore.is_empty());
+        let (ready_tx, ready_rx) = watch::channel(restore.is_none());
         let (events, _) = broadcast::channel(64);
         let cancel = CancellationToken::new();
         let moved = Arc::new(AtomicBool::new(false));
@@ -395,10 +398,19 @@ impl Registry {
             }
             _ => None,
         };
-        let reasoner: Arc<dyn Reasoner> = match &llm {
-            Some(r) => r.clone(),
+        let tape = llm.as_ref().map(|r| {
+            let live: Arc<dyn Reasoner> = r.clone();
+            Arc::new(TapeReasoner::new(live))
+        });
+        let reasoner: Arc<dyn Reasoner> = match &tape {
+            Some(t) => t.clone(),
             None => self.reasoner.clone(),
         };
+        let restore = restore.map(|stored| Restore {
+            stored,
+            params: params.clone(),
+            reasoner: reasoner.clone(),
+        });
         let nav = Navigator::new(params, reasoner)
             .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?;
         // What readers see until the actor publishes: the navigator as it starts. The
@@ -416,6 +428,7 @@ impl Registry {
             nav: Arc::new(std::sync::Mutex::new(nav)),
             compute: self.compute.clone(),
             llm,
+            tape,
             sync_timeout: Duration::from_millis(self.cfg.llm.sync_timeout_ms),
             decision_deadline: Duration::from_millis(self.cfg.llm.decision_deadline_ms),
             metrics: self.metrics.clone(),
@@ -433,6 +446,8 @@ impl Registry {
             storage: self.storage.clone(),
             pending: None,
             restore,
+            snapshot_every: self.cfg.storage.snapshot_every_frames,
+            since_snapshot: 0,
             ready: ready_tx,
             limits: self.limits,
             epoch,

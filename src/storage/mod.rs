@@ -22,7 +22,8 @@ mod writer;
 
 pub use lease::Acquired;
 pub use records::{
-    FrameRecord, SessionRecord, StoredFrame, StoredSession, decompress, encode_frame,
+    FrameRecord, SessionRecord, SnapshotRecord, StoredDecision, StoredFrame, StoredSession,
+    StoredSnapshot, decompress, encode_frame,
 };
 
 use prometheus_client::metrics::counter::Counter;
@@ -58,6 +59,9 @@ pub struct StorageConfig {
     /// How long a session stays its owner's after the owner's last committed frame,
     /// seconds: another node takes it over only once this has run out.
     pub lease_s: f64,
+    /// A session's state is stored after every this many acknowledged frames, so a
+    /// restore replays at most this many (0: never; every frame is replayed).
+    pub snapshot_every_frames: u64,
 }
 
 impl Default for StorageConfig {
@@ -70,6 +74,7 @@ impl Default for StorageConfig {
             max_connections: 4,
             node_id: String::new(),
             lease_s: 5.0,
+            snapshot_every_frames: 50,
         }
     }
 }
@@ -172,6 +177,8 @@ pub struct StorageStats {
     pub commit_failures: Counter,
     pub fenced_writes: Counter,
     pub takeovers: Counter,
+    pub snapshots: Counter,
+    pub snapshot_bytes: Counter,
 }
 
 impl StorageStats {
@@ -205,6 +212,16 @@ impl StorageStats {
             "storage_fenced_writes",
             "Writes refused because another node had taken the session over (stale epoch)",
             self.fenced_writes.clone(),
+        );
+        registry.register(
+            "storage_snapshots",
+            "Session snapshots committed",
+            self.snapshots.clone(),
+        );
+        registry.register(
+            "storage_snapshot_bytes",
+            "Bytes of session snapshots committed (compressed)",
+            self.snapshot_bytes.clone(),
         );
         registry.register(
             "storage_takeovers",
@@ -373,6 +390,73 @@ impl Storage {
         self.write(writer::Op::AppendFrame(rec)).await
     }
 
+    /// Keeps `rec` as the session's latest snapshot (older ones are deleted in the same
+    /// transaction); refused with [`StorageError::Fenced`] like a frame.
+    pub async fn put_snapshot(&self, rec: SnapshotRecord) -> Result<(), StorageError> {
+        self.write(writer::Op::PutSnapshot(rec)).await
+    }
+
+    /// The session's latest snapshot, if it has one.
+    pub async fn latest_snapshot(&self, id: &str) -> Result<Option<StoredSnapshot>, StorageError> {
+        let row = sqlx::query(
+            "SELECT seq, state FROM snapshots WHERE session_id = $1 ORDER BY seq DESC LIMIT 1",
+        )
+        .bind(id)
+        .fetch_optional(&self.inner.pool)
+        .await?;
+        row.map(|r| {
+            Ok(StoredSnapshot {
+                seq: u64::try_from(r.try_get::<i64, _>("seq")?)
+                    .map_err(|_| StorageError::Corrupt("negative snapshot seq".into()))?,
+                state_zstd: r.try_get("state")?,
+            })
+        })
+        .transpose()
+    }
+
+    /// The decisions (without their frames) with `seq <= up_to_seq`, in order.
+    pub async fn decisions_through(
+        &self,
+        id: &str,
+        up_to_seq: u64,
+    ) -> Result<Vec<StoredDecision>, StorageError> {
+        let rows = sqlx::query(
+            "SELECT seq, decision FROM frames WHERE session_id = $1 AND seq <= $2 ORDER BY seq",
+        )
+        .bind(id)
+        .bind(i64::try_from(up_to_seq).unwrap_or(i64::MAX))
+        .fetch_all(&self.inner.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(StoredDecision {
+                    seq: u64::try_from(r.try_get::<i64, _>("seq")?)
+                        .map_err(|_| StorageError::Corrupt("negative seq".into()))?,
+                    decision_zstd: r.try_get("decision")?,
+                })
+            })
+            .collect()
+    }
+
+    /// Every frame with `seq > after_seq` (all of them for `None`), in order.
+    pub async fn frames_after(
+        &self,
+        id: &str,
+        after_seq: Option<u64>,
+    ) -> Result<Vec<StoredFrame>, StorageError> {
+        const PAGE: usize = 1000;
+        let mut out: Vec<StoredFrame> = Vec::new();
+        loop {
+            let after = out.last().map(|f| f.seq).or(after_seq);
+            let page = self.frames(id, after, PAGE).await?;
+            let done = page.len() < PAGE;
+            out.extend(page);
+            if done {
+                return Ok(out);
+            }
+        }
+    }
+
     /// Marks the session closed (it is not restored again) and keeps its final state;
     /// refused with [`StorageError::Fenced`] unless this node still owns it at `epoch`.
     pub async fn close_session(
@@ -418,7 +502,7 @@ impl Storage {
         };
         let limit = i64::try_from(limit).unwrap_or(i64::MAX);
         let rows = sqlx::query(
-            "SELECT seq, step, stored_at_s, frame, decision FROM frames \
+            "SELECT seq, step, stored_at_s, frame, decision, reasoner_tape FROM frames \
              WHERE session_id = $1 AND seq > $2 ORDER BY seq LIMIT $3",
         )
         .bind(id)
@@ -439,19 +523,9 @@ impl Storage {
         Ok(u64::try_from(n).unwrap_or(0))
     }
 
-    /// Every frame of the session, in order (what a restore replays).
+    /// Every frame of the session, in order.
     pub async fn all_frames(&self, id: &str) -> Result<Vec<StoredFrame>, StorageError> {
-        const PAGE: usize = 1000;
-        let mut out: Vec<StoredFrame> = Vec::new();
-        loop {
-            let after = out.last().map(|f| f.seq);
-            let page = self.frames(id, after, PAGE).await?;
-            let done = page.len() < PAGE;
-            out.extend(page);
-            if done {
-                return Ok(out);
-            }
-        }
+        self.frames_after(id, None).await
     }
 
     /// `/readyz`: the database answers.

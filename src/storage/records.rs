@@ -41,16 +41,20 @@ pub struct FrameRecord {
     pub stored_at_s: f64,
     pub frame_zstd: Vec<u8>,
     pub decision_zstd: Vec<u8>,
+    /// The reasoner's answers the frame's step consumed, as JSON, compressed (`None`: the
+    /// session's reasoner needs no tape).
+    pub tape_zstd: Option<Vec<u8>>,
 }
 
 impl FrameRecord {
-    /// Compresses `frame_pb` (see [`encode_frame`]) and the decision, as the history
-    /// pages it, into a record.
+    /// Compresses `frame_pb` (see [`encode_frame`]), the decision, as the history pages
+    /// it, and the reasoner's tape into a record.
     pub fn new(
         session_id: &str,
         epoch: i64,
         frame_pb: &[u8],
         decision: &DecisionRecord,
+        tape: Option<&crate::session::tape::FrameTape>,
         stored_at_s: f64,
     ) -> Result<Self, StorageError> {
         let d = &decision.decision;
@@ -67,11 +71,82 @@ impl FrameRecord {
             stored_at_s,
             frame_zstd: compress(frame_pb)?,
             decision_zstd: compress(&json)?,
+            tape_zstd: tape
+                .map(|t| {
+                    serde_json::to_vec(t)
+                        .map_err(|e| StorageError::Corrupt(format!("tape to JSON: {e}")))
+                        .and_then(|json| compress(&json))
+                })
+                .transpose()?,
         })
     }
 
     pub fn bytes(&self) -> usize {
-        self.frame_zstd.len() + self.decision_zstd.len()
+        self.frame_zstd.len()
+            + self.decision_zstd.len()
+            + self.tape_zstd.as_ref().map_or(0, Vec::len)
+    }
+}
+
+/// A session's state after the frame `seq`, compressed: what a restore starts from, so
+/// only the frames after it are replayed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SnapshotRecord {
+    pub session_id: String,
+    /// The ownership epoch of the node that took it (see `lease`).
+    pub epoch: i64,
+    pub seq: i64,
+    pub stored_at_s: f64,
+    pub state_zstd: Vec<u8>,
+}
+
+impl SnapshotRecord {
+    /// Compresses `state` (the navigator's snapshot) into a record.
+    pub fn new(
+        session_id: &str,
+        epoch: i64,
+        seq: u64,
+        state: &[u8],
+        stored_at_s: f64,
+    ) -> Result<Self, StorageError> {
+        let seq = i64::try_from(seq)
+            .map_err(|_| StorageError::Corrupt(format!("seq {seq} is above 2^63 - 1")))?;
+        Ok(Self {
+            session_id: session_id.to_string(),
+            epoch,
+            seq,
+            stored_at_s,
+            state_zstd: compress(state)?,
+        })
+    }
+}
+
+/// The latest snapshot of a session as read back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredSnapshot {
+    pub seq: u64,
+    pub state_zstd: Vec<u8>,
+}
+
+impl StoredSnapshot {
+    pub fn state(&self) -> Result<Vec<u8>, StorageError> {
+        decompress(&self.state_zstd)
+    }
+}
+
+/// A frame's decision without the frame: what a restore from a snapshot needs of the
+/// frames the snapshot already holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredDecision {
+    pub seq: u64,
+    pub decision_zstd: Vec<u8>,
+}
+
+impl StoredDecision {
+    pub fn decision(&self) -> Result<DecisionRecord, StorageError> {
+        let bytes = decompress(&self.decision_zstd)?;
+        serde_json::from_slice(&bytes)
+            .map_err(|e| StorageError::Corrupt(format!("decision seq {}: {e}", self.seq)))
     }
 }
 
@@ -102,6 +177,7 @@ pub struct StoredFrame {
     pub stored_at_s: f64,
     pub frame_zstd: Vec<u8>,
     pub decision_zstd: Vec<u8>,
+    pub tape_zstd: Option<Vec<u8>>,
 }
 
 impl StoredFrame {
@@ -111,6 +187,18 @@ impl StoredFrame {
         let msg = pb::Frame::decode(bytes.as_slice())
             .map_err(|e| StorageError::Corrupt(format!("frame seq {}: {e}", self.seq)))?;
         Ok(crate::contract::raw_frame(msg))
+    }
+
+    /// The reasoner's answers its step consumed, when the session was taped.
+    pub fn tape(&self) -> Result<Option<crate::session::tape::FrameTape>, StorageError> {
+        self.tape_zstd
+            .as_ref()
+            .map(|z| {
+                let bytes = decompress(z)?;
+                serde_json::from_slice(&bytes)
+                    .map_err(|e| StorageError::Corrupt(format!("tape seq {}: {e}", self.seq)))
+            })
+            .transpose()
     }
 
     /// The decision that was acknowledged for it, with where the agent was.
@@ -181,5 +269,6 @@ pub(super) fn frame_from_row(r: &AnyRow) -> Result<StoredFrame, StorageError> {
         stored_at_s: r.try_get("stored_at_s")?,
         frame_zstd: r.try_get("frame")?,
         decision_zstd: r.try_get("decision")?,
+        tape_zstd: r.try_get("reasoner_tape")?,
     })
 }

@@ -55,6 +55,22 @@ const MIGRATIONS: &[Migration] = &[
             "ALTER TABLE sessions ADD COLUMN lease_until_s DOUBLE PRECISION",
         ],
     },
+    Migration {
+        version: 4,
+        description: "session snapshots: the navigator's state after a frame",
+        statements: &["CREATE TABLE snapshots (
+            session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+            seq BIGINT NOT NULL,
+            stored_at_s DOUBLE PRECISION NOT NULL,
+            state BLOB_TYPE NOT NULL,
+            PRIMARY KEY (session_id, seq)
+        )"],
+    },
+    Migration {
+        version: 5,
+        description: "the reasoner's answers each frame consumed (LLM sessions)",
+        statements: &["ALTER TABLE frames ADD COLUMN reasoner_tape BLOB_TYPE"],
+    },
 ];
 
 /// The newest schema this build knows.

@@ -6,7 +6,7 @@
 //! locked first, in id order, so two nodes' writers cannot deadlock on each other): a
 //! write from a node that lost the session is refused alone, the others still commit.
 
-use super::records::{FrameRecord, SessionRecord};
+use super::records::{FrameRecord, SessionRecord, SnapshotRecord};
 use super::{Backend, StorageError, StorageStats, lease};
 use sqlx::{AnyPool, Row};
 use std::collections::BTreeMap;
@@ -16,6 +16,7 @@ use tokio::sync::{mpsc, oneshot};
 pub(super) enum Op {
     CreateSession(SessionRecord),
     AppendFrame(FrameRecord),
+    PutSnapshot(SnapshotRecord),
     CloseSession {
         id: String,
         epoch: i64,
@@ -89,9 +90,16 @@ async fn run(
                     match r {
                         Ok(()) => {
                             stats.records.inc();
-                            if let Op::AppendFrame(f) = &w.op {
-                                stats.frames.inc();
-                                stats.frame_bytes.inc_by(f.bytes() as u64);
+                            match &w.op {
+                                Op::AppendFrame(f) => {
+                                    stats.frames.inc();
+                                    stats.frame_bytes.inc_by(f.bytes() as u64);
+                                }
+                                Op::PutSnapshot(s) => {
+                                    stats.snapshots.inc();
+                                    stats.snapshot_bytes.inc_by(s.state_zstd.len() as u64);
+                                }
+                                _ => {}
                             }
                         }
                         Err(e) => {
@@ -122,6 +130,7 @@ fn fenced_ids(batch: &[Write]) -> Vec<&str> {
         .iter()
         .filter_map(|w| match &w.op {
             Op::AppendFrame(f) => Some(f.session_id.as_str()),
+            Op::PutSnapshot(s) => Some(s.session_id.as_str()),
             Op::CloseSession { id, .. } => Some(id.as_str()),
             Op::CreateSession(_) | Op::Sweep { .. } => None,
         })
@@ -201,8 +210,9 @@ async fn commit(
                     continue;
                 }
                 sqlx::query(
-                    "INSERT INTO frames (session_id, seq, step, stored_at_s, frame, decision) \
-                     VALUES ($1, $2, $3, $4, $5, $6) ON CONFLICT (session_id, seq) DO NOTHING",
+                    "INSERT INTO frames (session_id, seq, step, stored_at_s, frame, decision, \
+                     reasoner_tape) VALUES ($1, $2, $3, $4, $5, $6, $7) \
+                     ON CONFLICT (session_id, seq) DO NOTHING",
                 )
                 .bind(&f.session_id)
                 .bind(f.seq)
@@ -210,10 +220,34 @@ async fn commit(
                 .bind(f.stored_at_s)
                 .bind(&f.frame_zstd)
                 .bind(&f.decision_zstd)
+                .bind(&f.tape_zstd)
                 .execute(&mut *tx)
                 .await?;
                 let at = leases.entry(f.session_id.as_str()).or_insert(f.stored_at_s);
                 *at = at.max(f.stored_at_s);
+                results.push(Ok(()));
+            }
+            Op::PutSnapshot(snap) => {
+                let current = rows.get(snap.session_id.as_str()).copied().flatten();
+                if !current.is_some_and(|o| o.epoch == snap.epoch && !o.closed) {
+                    results.push(Err(fenced(&snap.session_id, snap.epoch)));
+                    continue;
+                }
+                sqlx::query(
+                    "INSERT INTO snapshots (session_id, seq, stored_at_s, state) \
+                     VALUES ($1, $2, $3, $4) ON CONFLICT (session_id, seq) DO NOTHING",
+                )
+                .bind(&snap.session_id)
+                .bind(snap.seq)
+                .bind(snap.stored_at_s)
+                .bind(&snap.state_zstd)
+                .execute(&mut *tx)
+                .await?;
+                sqlx::query("DELETE FROM snapshots WHERE session_id = $1 AND seq < $2")
+                    .bind(&snap.session_id)
+                    .bind(snap.seq)
+                    .execute(&mut *tx)
+                    .await?;
                 results.push(Ok(()));
             }
             Op::CloseSession {
@@ -253,13 +287,15 @@ async fn commit(
                 // Frames go with their session (ON DELETE CASCADE); SQLite enforces it
                 // only with foreign_keys on, so they are deleted explicitly too.
                 if backend == Backend::Sqlite {
-                    sqlx::query(
-                        "DELETE FROM frames WHERE session_id IN \
-                         (SELECT id FROM sessions WHERE closed_at_s IS NOT NULL AND closed_at_s <= $1)",
-                    )
-                    .bind(*cutoff_s)
-                    .execute(&mut *tx)
-                    .await?;
+                    for table in ["frames", "snapshots"] {
+                        sqlx::query(&format!(
+                            "DELETE FROM {table} WHERE session_id IN (SELECT id FROM sessions \
+                             WHERE closed_at_s IS NOT NULL AND closed_at_s <= $1)"
+                        ))
+                        .bind(*cutoff_s)
+                        .execute(&mut *tx)
+                        .await?;
+                    }
                 }
                 sqlx::query(
                     "DELETE FROM sessions WHERE closed_at_s IS NOT NULL AND closed_at_s <= $1",

@@ -14,31 +14,59 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// `enum` choice, objects with every property, arrays of `minItems` (at least one),
 /// numbers within `minimum`/`maximum`.
 pub fn instance(schema: &Value) -> Value {
-    if let Some(first) = schema["enum"].as_array().and_then(|a| a.first()) {
-        return first.clone();
+    instance_as(schema, Answers::First)
+}
+
+/// Which valid reply a stub gives: two stubs that answer differently let a test tell
+/// whether a session asked its LLM again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Answers {
+    /// The first `enum` choice, numbers in the middle of their range.
+    First,
+    /// The last `enum` choice, numbers three quarters up their range (or larger).
+    Last,
+}
+
+/// [`instance`], answering as `answers` says.
+pub fn instance_as(schema: &Value, answers: Answers) -> Value {
+    let choices = schema["enum"].as_array();
+    let pick = match answers {
+        Answers::First => choices.and_then(|a| a.first()),
+        Answers::Last => choices.and_then(|a| a.last()),
+    };
+    if let Some(choice) = pick {
+        return choice.clone();
     }
     match schema["type"].as_str() {
         Some("object") => {
             let mut out = Map::new();
             if let Some(props) = schema["properties"].as_object() {
                 for (name, sub) in props {
-                    out.insert(name.clone(), instance(sub));
+                    out.insert(name.clone(), instance_as(sub, answers));
                 }
             }
             Value::Object(out)
         }
         Some("array") => {
             let n = schema["minItems"].as_u64().unwrap_or(1).max(1);
-            Value::Array((0..n).map(|_| instance(&schema["items"])).collect())
+            Value::Array(
+                (0..n)
+                    .map(|_| instance_as(&schema["items"], answers))
+                    .collect(),
+            )
         }
         Some("number") | Some("integer") => {
             let lo = schema["minimum"].as_f64();
             let hi = schema["maximum"].as_f64();
-            let v = match (lo, hi) {
-                (Some(lo), Some(hi)) => (lo + hi) / 2.0,
-                (Some(lo), None) => lo + 1.0,
-                (None, Some(hi)) => hi.min(1.5),
-                (None, None) => 1.5,
+            let v = match (lo, hi, answers) {
+                (Some(lo), Some(hi), Answers::First) => (lo + hi) / 2.0,
+                (Some(lo), Some(hi), Answers::Last) => lo + 0.75 * (hi - lo),
+                (Some(lo), None, Answers::First) => lo + 1.0,
+                (Some(lo), None, Answers::Last) => lo + 4.0,
+                (None, Some(hi), Answers::First) => hi.min(1.5),
+                (None, Some(hi), Answers::Last) => hi.min(4.0),
+                (None, None, Answers::First) => 1.5,
+                (None, None, Answers::Last) => 4.0,
             };
             if schema["type"] == "integer" {
                 json!(v.round() as i64)
@@ -65,6 +93,11 @@ impl LlmStub {
 }
 
 pub async fn start() -> LlmStub {
+    start_answering(Answers::First).await
+}
+
+/// A stub that answers as `answers` says.
+pub async fn start_answering(answers: Answers) -> LlmStub {
     let requests = Arc::new(AtomicU64::new(0));
     let counter = requests.clone();
     let app = axum::Router::new().route(
@@ -79,7 +112,7 @@ pub async fn start() -> LlmStub {
                 } else {
                     &format["json_schema"]["schema"]
                 };
-                let content = instance(schema).to_string();
+                let content = instance_as(schema, answers).to_string();
                 let reply: Response = axum::Json(json!({
                     "choices": [{"message": {"role": "assistant", "content": content}}],
                     "usage": {"prompt_tokens": 10, "completion_tokens": 5}

@@ -1,12 +1,34 @@
-//! Restoring a session from the store: its stored frames run through the actor's own
-//! pipeline (decoded and stepped on the compute pool), in order, before it takes any
-//! request.
+//! Restoring a session from the store: from its latest snapshot when it has one (the
+//! navigator's state after that frame; the decisions up to it are published as stored),
+//! then its frames after that run through the actor's own pipeline (decoded and stepped
+//! on the compute pool), in order, before it takes any request. A snapshot that cannot be
+//! used (another format, or the session's parameters changed with the configuration) is
+//! counted, and the session is replayed from its first frame instead.
 
-use super::{Actor, SessionState};
+use super::{Actor, AgentPlace, SessionState};
 use crate::session::bag::same_decision;
-use std::sync::Arc;
+use crate::storage::{StoredDecision, StoredFrame, StoredSnapshot};
+use sgnav_core::navigation::{NavParams, Navigator};
+use sgnav_core::reasoning::Reasoner;
+use std::sync::{Arc, PoisonError};
 use std::time::Instant;
 use tokio_util::sync::CancellationToken;
+
+/// What the store holds of a session to restore.
+pub(crate) struct Stored {
+    pub snapshot: Option<StoredSnapshot>,
+    /// The decisions of the frames the snapshot holds (`seq` up to its own), in order.
+    pub decided: Vec<StoredDecision>,
+    /// The frames after the snapshot (every frame without one), in order.
+    pub frames: Vec<StoredFrame>,
+}
+
+/// A session to restore, and what a navigator is restored with.
+pub(crate) struct Restore {
+    pub stored: Stored,
+    pub params: NavParams,
+    pub reasoner: Arc<dyn Reasoner>,
+}
 
 impl Actor {
     /// Rebuilds a restored session: every stored frame goes through the same pipeline as
@@ -19,8 +41,53 @@ impl Actor {
         cancel: &CancellationToken,
         shutdown: &CancellationToken,
     ) {
-        let frames = std::mem::take(&mut self.restore);
+        let Some(restore) = self.restore.take() else {
+            return;
+        };
         let started = Instant::now();
+        let Restore {
+            stored:
+                Stored {
+                    snapshot,
+                    decided,
+                    mut frames,
+                },
+            params,
+            reasoner,
+        } = restore;
+        let mut from_snapshot = None;
+        if let Some(snapshot) = snapshot {
+            let at = snapshot.seq;
+            match self.restore_snapshot(snapshot, params, reasoner).await {
+                Ok(()) => from_snapshot = Some(at),
+                Err(reason) => {
+                    tracing::warn!(
+                        session_id = %self.id,
+                        seq = at,
+                        %reason,
+                        "the stored snapshot cannot be used; replaying every frame"
+                    );
+                    self.metrics.snapshot_fallbacks.inc();
+                    let all = match &self.storage {
+                        Some(storage) => storage.all_frames(&self.id).await,
+                        None => Ok(Vec::new()),
+                    };
+                    match all {
+                        Ok(all) => frames = all,
+                        Err(e) => {
+                            self.fail_restore(at, &e.to_string());
+                            return;
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(at) = from_snapshot
+            && let Err(e) = self.publish_decided(decided).await
+        {
+            self.fail_restore(at, &e);
+            return;
+        }
         let intrinsics = self.spec.intrinsics();
         let mut diverged = 0u64;
         let count = frames.len();
@@ -38,10 +105,11 @@ impl Actor {
                                 .map_err(|e| e.to_string())
                         })?;
                     let decision = stored.decision().map_err(|e| e.to_string())?;
-                    Ok::<_, String>((Box::new(frame), decision))
+                    let tape = stored.tape().map_err(|e| e.to_string())?;
+                    Ok::<_, String>((Box::new(frame), decision, tape))
                 })
                 .await;
-            let (frame, stored_decision) = match decoded {
+            let (frame, stored_decision, tape) = match decoded {
                 Ok(Ok(decoded)) => decoded,
                 Ok(Err(e)) => {
                     self.fail_restore(seq, &e);
@@ -52,11 +120,16 @@ impl Actor {
                     return;
                 }
             };
-            let Ok((computed, place, views)) = self.compute(frame, cancel, shutdown).await else {
-                // `compute` marked the session failed.
+            // A taped frame is answered from its tape; the LLM is not asked again.
+            let step = match (tape, self.tape.clone()) {
+                (Some(tape), Some(taped)) => self.compute_taped(frame, tape, taped).await,
+                _ => self.compute(frame, cancel, shutdown).await.map(|c| (c, 0)),
+            };
+            let Ok((computed, misses)) = step else {
+                // The step marked the session failed.
                 return;
             };
-            if !same_decision(&computed, &stored_decision.decision) {
+            if misses > 0 || !same_decision(&computed.decision, &stored_decision.decision) {
                 diverged += 1;
                 if diverged == 1 {
                     tracing::warn!(
@@ -68,21 +141,67 @@ impl Actor {
             }
             self.publish(
                 Arc::new(stored_decision.decision),
-                place,
+                computed.place,
                 false,
-                Some(views),
+                Some(computed.views),
             );
             tokio::task::yield_now().await;
         }
+        self.since_snapshot = count as u64;
         self.metrics.restored_sessions.inc();
+        if from_snapshot.is_some() {
+            self.metrics.restored_from_snapshots.inc();
+        }
         self.metrics.restore_divergences.inc_by(diverged);
         tracing::info!(
             session_id = %self.id,
+            from_snapshot_seq = ?from_snapshot,
             frames = count,
             diverged,
             restore_ms = started.elapsed().as_secs_f64() * 1000.0,
             "session restored from the store"
         );
+    }
+
+    /// Replaces the (fresh) navigator with the one the snapshot holds; on any error the
+    /// fresh one stays.
+    async fn restore_snapshot(
+        &self,
+        snapshot: StoredSnapshot,
+        params: NavParams,
+        reasoner: Arc<dyn Reasoner>,
+    ) -> Result<(), String> {
+        let nav = self.nav.clone();
+        let job = self
+            .compute
+            .run(&self.id, move || {
+                let state = snapshot.state().map_err(|e| e.to_string())?;
+                let restored =
+                    Navigator::restore(params, reasoner, &state).map_err(|e| e.to_string())?;
+                *nav.lock().unwrap_or_else(PoisonError::into_inner) = restored;
+                Ok::<_, String>(())
+            })
+            .await;
+        match job {
+            Ok(result) => result,
+            Err(e) => Err(e.to_string()),
+        }
+    }
+
+    /// Publishes the stored decisions of the frames a snapshot holds, as they were sent
+    /// (the navigator is at the snapshot's state throughout, so the views are built once,
+    /// with the first, and with no map image for the history: that step's map is gone).
+    async fn publish_decided(&mut self, decided: Vec<StoredDecision>) -> Result<(), String> {
+        for (k, stored) in decided.into_iter().enumerate() {
+            let record = stored.decision().map_err(|e| e.to_string())?;
+            let place = AgentPlace {
+                position: record.position,
+                heading_rad: record.heading_rad,
+            };
+            let views = if k == 0 { self.views(None).await } else { None };
+            self.publish(Arc::new(record.decision), place, false, views);
+        }
+        Ok(())
     }
 
     fn fail_restore(&mut self, seq: u64, error: &str) {

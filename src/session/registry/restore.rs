@@ -2,6 +2,7 @@
 //! have from the store, and paging a closed session's decisions from it.
 
 use super::{Registry, SeatLimits, SessionError, SessionHandle, Started};
+use crate::session::actor::Stored;
 use crate::session::bag::{self, BagFrame, BagHeader};
 use crate::session::spec::{CreateSessionRequest, SessionSpec};
 use crate::storage::{Acquired, StorageError};
@@ -75,7 +76,25 @@ impl Registry {
                     };
                     // Owned from here: the old owner's writes are refused, so the frames
                     // read now are all the session will ever have had before this node.
-                    let frames = storage.all_frames(id).await.map_err(storage_err)?;
+                    let snapshot = storage.latest_snapshot(id).await.map_err(storage_err)?;
+                    let kept = match snapshot {
+                        Some(snap) => Stored {
+                            decided: storage
+                                .decisions_through(id, snap.seq)
+                                .await
+                                .map_err(storage_err)?,
+                            frames: storage
+                                .frames_after(id, Some(snap.seq))
+                                .await
+                                .map_err(storage_err)?,
+                            snapshot: Some(snap),
+                        },
+                        None => Stored {
+                            snapshot: None,
+                            decided: Vec::new(),
+                            frames: storage.all_frames(id).await.map_err(storage_err)?,
+                        },
+                    };
                     // Counted, never refused: the session was acknowledged before.
                     let seat = self
                         .seats
@@ -90,7 +109,7 @@ impl Registry {
                             seat,
                             epoch,
                         },
-                        frames,
+                        Some(kept),
                     )
                     .map_err(|e| SessionError::Storage(format!("restoring {id}: {e}")))?;
                     self.get(id)?

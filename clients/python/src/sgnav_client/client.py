@@ -226,10 +226,10 @@ class Session:
         """The decisions this ``Session`` object has received, in ``seq`` order, each
         once (a retried frame answered twice counts once).
 
-        This is a client-side record: the server has no decision-history endpoint
-        yet, so decisions made for frames sent by another process, or before
-        :meth:`Client.attach`, are not in it. Once the server offers
-        ``GET /v1/sessions/{id}/decisions`` this method will read it instead.
+        This is a client-side record: decisions made for frames sent by another
+        process, or before :meth:`Client.attach`, are not in it. The server's own
+        history is ``GET /v1/sessions/{id}/decisions`` (gRPC ``ListDecisions``), which
+        this client does not read yet.
         """
         with self._lock:
             return [self._history[s] for s in sorted(self._history)]
