@@ -414,7 +414,16 @@ async fn recovery(
                 .count()
         })
         .unwrap_or(0);
-    let metrics = server.metrics(client).await?;
+    // The last snapshot is written after the last frame's reply: wait for it (bounded).
+    let expected = n.checked_div(snapshot_every).unwrap_or(0);
+    let mut metrics = server.metrics(client).await?;
+    for _ in 0..200 {
+        if counter(&metrics, "sgnav_storage_snapshots_total") >= expected as f64 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        metrics = server.metrics(client).await?;
+    }
     server.stop().await?;
     let snapshots = counter(&metrics, "sgnav_storage_snapshots_total");
     let snapshot_bytes = counter(&metrics, "sgnav_storage_snapshot_bytes_total");
