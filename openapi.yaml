@@ -286,9 +286,10 @@ paths:
         times, its final state when closed, and `frames`, the number of frame lines that
         follow), then one line per acknowledged frame in seq order: `seq`, `stored_at_s`,
         `frame_pb` (the frame as the wire protobuf `Frame`, standard base64) and
-        `decision` (the decision sent, as in `listDecisions`). Live and closed sessions,
-        until `storage.retention_closed_s` has passed. LLM answers are not in the bag, so a
-        `reasoner: llm` session cannot be replayed from its bag. A server without a store
+        `decision` (the decision sent, as in `listDecisions`), and for a `reasoner: llm`
+        session `reasoner_tape` (the reasoner's answers the frame's step consumed, which
+        `sgnav replay` answers it from). Live and closed sessions, until
+        `storage.retention_closed_s` has passed. A server without a store
         (`storage.url = "none"`) answers 422 `unsupported-option`. A body shorter than its
         header's `frames` was cut short by a store error.
       responses:

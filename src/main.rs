@@ -45,8 +45,9 @@ enum Command {
     /// session heap).
     Bench(sgnav::bench::BenchArgs),
     /// Run a recorded session again offline (a bag from `GET /v1/sessions/{id}/export`, or
-    /// `--session ID` from the store) and report the first decision that differs. Exit
-    /// status 0: identical; 1: a decision differs; 2: it could not be replayed.
+    /// `--session ID` from the store; LLM sessions from their reasoner tapes) and report
+    /// the first decision that differs. Exit status 0: identical; 1: a decision differs; 2:
+    /// it could not be replayed.
     Replay(sgnav::replay::ReplayArgs),
 }
 

@@ -1,6 +1,8 @@
-//! `sgnav replay FILE | --session ID`: runs a recorded session again, offline, through the
-//! same registry, actor and navigator the service uses (in this process, with no store and
-//! no LLM), and reports the first decision that differs from the recorded one, if any.
+//! `sgnav replay FILE | --session ID`: runs a recorded session again, offline, and reports
+//! the first decision that differs from the recorded one, if any. A session with the
+//! embedded reasoner goes through the same registry, actor and navigator the service uses
+//! (in this process, with no store); a `reasoner: llm` session is answered from its
+//! frames' reasoner tapes, as a restore answers it, and needs no LLM.
 //! A difference means the build or the configuration changed how the session is decided;
 //! timings are not compared, since no replay reproduces them.
 
@@ -8,8 +10,6 @@ use crate::config::{Config, ConfigError};
 use crate::metrics::Metrics;
 use crate::session::bag::{self, Bag, BagFrame, BagHeader};
 use crate::session::{CreateSessionRequest, Creator, Registry};
-use prost::Message;
-use sgnav_client::pb;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -32,7 +32,7 @@ pub struct ReplayArgs {
 }
 
 /// What a replay found.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ReplayReport {
     pub frames: usize,
     /// Decisions that differ from the recorded ones.
@@ -68,9 +68,9 @@ pub enum ReplayError {
     #[error("{0}")]
     Store(String),
     #[error(
-        "this session used reasoner llm; its LLM answers are not in the bag, so it cannot be replayed offline"
+        "frame seq {0} of this reasoner llm session has no reasoner tape, so its LLM answers are not known"
     )]
-    NeedsLlm,
+    NoTape(u64),
     #[error("the session cannot be replayed: {0}")]
     Session(String),
 }
@@ -130,10 +130,10 @@ fn difference(recorded: &serde_json::Value, replayed: &serde_json::Value) -> Str
 pub async fn replay(bag: &Bag, cfg: &Config) -> Result<ReplayReport, ReplayError> {
     let request: CreateSessionRequest = serde_json::from_value(bag.header.request.clone())
         .map_err(|e| ReplayError::Bag(format!("the header's request: {e}")))?;
-    let spec = crate::session::SessionSpec::resolve(&request, cfg)
+    let spec = crate::session::SessionSpec::resolve_for_replay(&request, cfg)
         .map_err(|e| ReplayError::Session(e.to_string()))?;
     if spec.options.reasoner == sgnav_core::navigation::Reasoner::Llm {
-        return Err(ReplayError::NeedsLlm);
+        return replay_taped(bag, cfg, &spec);
     }
     let mut offline = cfg.clone();
     offline.storage.url = "none".to_string();
@@ -144,32 +144,93 @@ pub async fn replay(bag: &Bag, cfg: &Config) -> Result<ReplayReport, ReplayError
         .create(&request, Creator::default())
         .await
         .map_err(|e| ReplayError::Session(e.to_string()))?;
-    let mut report = ReplayReport {
-        frames: 0,
-        differing: 0,
-        first: None,
-    };
+    let mut report = ReplayReport::default();
     for f in &bag.frames {
-        let bytes = f.frame_bytes().map_err(ReplayError::Bag)?;
-        let msg = pb::Frame::decode(bytes.as_slice())
-            .map_err(|e| ReplayError::Bag(format!("frame seq {}: {e}", f.seq)))?;
+        let raw = f.raw_frame().map_err(ReplayError::Bag)?;
         let replayed = registry
-            .submit_frame(&info.session_id, crate::contract::raw_frame(msg))
+            .submit_frame(&info.session_id, raw)
             .await
             .map_err(|e| ReplayError::Session(format!("frame seq {}: {e}", f.seq)))?;
-        report.frames += 1;
-        let recorded = &f.decision.decision;
-        if !bag::same_decision(&replayed, recorded) {
-            report.differing += 1;
-            if report.first.is_none() {
-                let to_json = |d: &sgnav_client::wire::Decision| {
-                    serde_json::to_value(d).unwrap_or(serde_json::Value::Null)
-                };
-                report.first = Some((f.seq, difference(&to_json(recorded), &to_json(&replayed))));
-            }
-        }
+        compare(&mut report, f.seq, &f.decision.decision, &replayed, 0);
     }
     registry.close_all(std::time::Duration::from_secs(5)).await;
+    Ok(report)
+}
+
+/// Notes a replayed decision against the recorded one (`misses`: reasoner calls that did
+/// not match the frame's tape).
+fn compare(
+    report: &mut ReplayReport,
+    seq: u64,
+    recorded: &sgnav_client::wire::Decision,
+    replayed: &sgnav_client::wire::Decision,
+    misses: u64,
+) {
+    report.frames += 1;
+    if misses == 0 && bag::same_decision(replayed, recorded) {
+        return;
+    }
+    report.differing += 1;
+    if report.first.is_none() {
+        let to_json = |d: &sgnav_client::wire::Decision| {
+            serde_json::to_value(d).unwrap_or(serde_json::Value::Null)
+        };
+        let mut what = difference(&to_json(recorded), &to_json(replayed));
+        if misses > 0 {
+            let tape = format!("{misses} reasoner calls did not match the frame's tape");
+            what = if what.is_empty() {
+                tape
+            } else {
+                format!("{tape}; {what}")
+            };
+        }
+        report.first = Some((seq, what));
+    }
+}
+
+/// A `reasoner: llm` session: its navigator, on this thread, takes each frame as a
+/// restore does (`session::actor`'s taped step): the frame's recorded number of
+/// reasoning passes, every reasoner call answered from the frame's tape (a call that
+/// misses it is answered by the embedded reasoner and reported).
+fn replay_taped(
+    bag: &Bag,
+    cfg: &Config,
+    spec: &crate::session::SessionSpec,
+) -> Result<ReplayReport, ReplayError> {
+    use crate::session::tape::TapeReasoner;
+    use sgnav_core::navigation::Navigator;
+    use sgnav_core::reasoning::{EmbeddedReasoner, Reasoner};
+    let session = ReplayError::Session;
+    let embedded: Arc<dyn Reasoner> =
+        Arc::new(EmbeddedReasoner::builtin().map_err(|e| session(e.to_string()))?);
+    let tape = Arc::new(TapeReasoner::with_provenance(
+        embedded,
+        sgnav_core::graph::Provenance::Llm,
+    ));
+    let mut nav = Navigator::new(spec.nav_params(cfg), tape.clone()).map_err(session)?;
+    let limits = sgnav_core::perception::Limits {
+        max_detections: cfg.perception.max_detections,
+        max_label_len: cfg.perception.max_label_len,
+        min_detection_score: 0.0,
+        max_image_pixels: cfg.perception.max_image_pixels,
+    };
+    let camera = spec.intrinsics();
+    let mut report = ReplayReport::default();
+    for f in &bag.frames {
+        let raw = f.raw_frame().map_err(ReplayError::Bag)?;
+        let frame = sgnav_core::perception::decode_frame(&raw, &camera, &limits)
+            .map_err(|e| ReplayError::Bag(format!("frame seq {}: {e}", f.seq)))?;
+        let taped = f.reasoner_tape.clone().ok_or(ReplayError::NoTape(f.seq))?;
+        let reasons = taped.reasons;
+        tape.replay(taped);
+        let ingested = nav.ingest(&frame);
+        for _ in 0..reasons {
+            nav.reason();
+        }
+        let replayed = crate::contract::decision(nav.conclude(ingested));
+        let misses = tape.record();
+        compare(&mut report, f.seq, &f.decision.decision, &replayed, misses);
+    }
     Ok(report)
 }
 

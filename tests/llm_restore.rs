@@ -51,6 +51,39 @@ async fn restore_case(name: &str, snapshot_every: u64) {
         "the session asked its LLM: {}",
         info["reasoning"]
     );
+    // Offline, `sgnav replay` answers the session from the tapes in its bag, with no LLM.
+    let text = client
+        .get(first.url(&format!("/v1/sessions/{id}/export")))
+        .send()
+        .await
+        .expect("export")
+        .text()
+        .await
+        .expect("bag");
+    let bag = sgnav::session::bag::parse(&text).expect("a bag");
+    assert!(bag.frames.iter().all(|f| f.reasoner_tape.is_some()));
+    let cfg = sgnav::config::Config::default();
+    let report = sgnav::replay::replay(&bag, &cfg).await.expect("replay");
+    assert_eq!(report.frames, FRAMES as usize);
+    assert_eq!(report.differing, 0, "{report}");
+    // A tape that lost its last answer is reported at its frame.
+    let mut cut = bag.clone();
+    let k = cut
+        .frames
+        .iter()
+        .rposition(|f| {
+            f.reasoner_tape
+                .as_ref()
+                .is_some_and(|t| !t.calls.is_empty())
+        })
+        .expect("a frame that asked the reasoner");
+    if let Some(t) = cut.frames[k].reasoner_tape.as_mut() {
+        t.calls.pop();
+    }
+    let report = sgnav::replay::replay(&cut, &cfg).await.expect("replay");
+    let (seq, what) = report.first.clone().expect("a difference");
+    assert_eq!(seq, cut.frames[k].seq, "{report}");
+    assert!(what.contains("did not match the frame's tape"), "{what}");
     first.stop().await.expect("stop first");
 
     let second_llm = start_answering(Answers::Last).await;

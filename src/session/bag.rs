@@ -5,10 +5,10 @@
 //! - then one [`BagFrame`] per acknowledged frame, in `seq` order: the frame exactly as the
 //!   store keeps it (the wire protobuf `Frame`, base64) and the decision it got.
 //!
-//! The reasoner tapes the store keeps for `reasoner: llm` sessions are not in the bag yet,
-//! so such a session cannot be replayed from it; the header's request says which reasoner
-//! a session used.
+//! A `reasoner: llm` session's frames carry their reasoner tapes (the answers each step
+//! consumed), so `sgnav replay` runs such a session without an LLM.
 
+use crate::session::tape::FrameTape;
 use crate::storage::{StorageError, StoredFrame, StoredSession};
 use base64::Engine;
 use serde::{Deserialize, Serialize};
@@ -50,6 +50,10 @@ pub struct BagFrame {
     pub frame_pb: String,
     /// The decision that was acknowledged for it.
     pub decision: DecisionRecord,
+    /// For a `reasoner: llm` session, the reasoner's answers the frame's step consumed
+    /// (see `session::tape`); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reasoner_tape: Option<FrameTape>,
 }
 
 impl BagHeader {
@@ -79,14 +83,19 @@ impl BagFrame {
             stored_at_s: stored.stored_at_s,
             frame_pb: base64::engine::general_purpose::STANDARD.encode(frame),
             decision: stored.decision()?,
+            reasoner_tape: stored.tape()?,
         })
     }
 
-    /// The frame's protobuf bytes.
-    pub fn frame_bytes(&self) -> Result<Vec<u8>, String> {
-        base64::engine::general_purpose::STANDARD
+    /// The frame as the robot sent it.
+    pub fn raw_frame(&self) -> Result<sgnav_core::perception::RawFrame, String> {
+        use prost::Message;
+        let bytes = base64::engine::general_purpose::STANDARD
             .decode(&self.frame_pb)
-            .map_err(|e| format!("frame seq {}: frame_pb is not base64: {e}", self.seq))
+            .map_err(|e| format!("frame seq {}: frame_pb is not base64: {e}", self.seq))?;
+        let msg = sgnav_client::pb::Frame::decode(bytes.as_slice())
+            .map_err(|e| format!("frame seq {}: {e}", self.seq))?;
+        Ok(crate::contract::raw_frame(msg))
     }
 }
 

@@ -76,6 +76,20 @@ pub const MIN_TURN_DEG: f64 = 1.0;
 
 impl SessionSpec {
     pub fn resolve(req: &CreateSessionRequest, cfg: &Config) -> Result<Self, SpecError> {
+        Self::resolve_with(req, cfg, !cfg.llm.endpoints.is_empty())
+    }
+
+    /// [`SessionSpec::resolve`] for an offline replay, which answers `reasoner: llm`
+    /// sessions from their recorded answers and so needs no LLM endpoint.
+    pub fn resolve_for_replay(req: &CreateSessionRequest, cfg: &Config) -> Result<Self, SpecError> {
+        Self::resolve_with(req, cfg, true)
+    }
+
+    fn resolve_with(
+        req: &CreateSessionRequest,
+        cfg: &Config,
+        llm_available: bool,
+    ) -> Result<Self, SpecError> {
         let goal_label = normalize_label(&req.goal);
         if goal_label.is_empty() {
             return Err(invalid("goal", "must name an object, e.g. \"bed\""));
@@ -88,7 +102,7 @@ impl SessionSpec {
         }
         let camera = resolve_camera(&req.camera)?;
         let agent = resolve_agent(req.agent.as_ref(), cfg)?;
-        let options = resolve_options(req.options.as_ref(), cfg)?;
+        let options = resolve_options(req.options.as_ref(), cfg, llm_available)?;
         Ok(Self {
             goal: req.goal.trim().to_string(),
             goal_label,
@@ -305,7 +319,11 @@ fn resolve_agent(a: Option<&AgentRequest>, cfg: &Config) -> Result<AgentSpec, Sp
     Ok(spec)
 }
 
-fn resolve_options(o: Option<&OptionsRequest>, cfg: &Config) -> Result<OptionsSpec, SpecError> {
+fn resolve_options(
+    o: Option<&OptionsRequest>,
+    cfg: &Config,
+    llm_available: bool,
+) -> Result<OptionsSpec, SpecError> {
     let o = o.cloned().unwrap_or_default();
     let policy_name = o.policy.as_deref().unwrap_or(&cfg.navigation.policy);
     let policy = Policy::parse(policy_name)
@@ -313,7 +331,7 @@ fn resolve_options(o: Option<&OptionsRequest>, cfg: &Config) -> Result<OptionsSp
         .map_err(|e| option_error("options.policy", e))?;
     let reasoner_name = o.reasoner.as_deref().unwrap_or(&cfg.navigation.reasoner);
     let reasoner = Reasoner::parse(reasoner_name)
-        .and_then(|r| r.ensure_available(!cfg.llm.endpoints.is_empty()))
+        .and_then(|r| r.ensure_available(llm_available))
         .map_err(|e| option_error("options.reasoner", e))?;
     let sync_llm = o.sync_llm.unwrap_or(false);
     if sync_llm && reasoner != Reasoner::Llm {

@@ -76,6 +76,9 @@ enum Mode {
 /// A reasoner that records (live) or replays (restoring) the answers of the one it wraps.
 pub struct TapeReasoner {
     live: Arc<dyn Reasoner>,
+    /// What the navigator's edges record as their provenance: the taped reasoner's, so a
+    /// replay that answers misses with another reasoner labels them as live did.
+    provenance: Provenance,
     mode: Mutex<Mode>,
 }
 
@@ -87,8 +90,16 @@ fn fingerprint(parts: std::fmt::Arguments<'_>) -> u64 {
 
 impl TapeReasoner {
     pub fn new(live: Arc<dyn Reasoner>) -> Self {
+        let provenance = live.provenance();
+        Self::with_provenance(live, provenance)
+    }
+
+    /// Answers misses with `live` but reports `provenance`: an offline replay of an LLM
+    /// session, whose stand-in is the embedded reasoner.
+    pub fn with_provenance(live: Arc<dyn Reasoner>, provenance: Provenance) -> Self {
         Self {
             live,
+            provenance,
             mode: Mutex::new(Mode::Record(Vec::new())),
         }
     }
@@ -128,14 +139,18 @@ impl TapeReasoner {
     }
 
     /// The next taped answer when replaying and it is for this call (`pick` says); `None`
-    /// when live or on a miss (which is counted, and the rest of the tape dropped: the
-    /// calls no longer line up).
+    /// when live or on a miss: a call the tape does not hold next, or one past its end
+    /// (counted, and the rest of the tape dropped: the calls no longer line up).
     fn taped<T>(&self, pick: impl FnOnce(Call) -> Option<T>) -> Option<T> {
         let mut mode = self.mode();
         let Mode::Replay { calls, misses } = &mut *mode else {
             return None;
         };
-        let next = calls.pop_front()?;
+        let Some(next) = calls.pop_front() else {
+            // Asked more than the tape holds.
+            *misses += 1;
+            return None;
+        };
         match pick(next) {
             Some(out) => Some(out),
             None => {
@@ -212,7 +227,7 @@ impl Reasoner for TapeReasoner {
     }
 
     fn provenance(&self) -> Provenance {
-        self.live.provenance()
+        self.provenance
     }
 
     fn relations_judged(&self, pairs: &[(String, String)]) -> Judged<Vec<Option<String>>> {
