@@ -8,6 +8,10 @@ if ! command -v cargo >/dev/null 2>&1; then
   exit 1
 fi
 
+# No incremental caches unless asked for: the test command builds each workspace crate a few
+# ways (check, server, tests), and their incremental state was ~5 GB of a CI run's disk.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+
 # Formatting and lints first: they are the cheapest to fail (clippy with warnings denied,
 # the workspace's lint table in Cargo.toml included).
 cargo fmt --all --check

@@ -1,5 +1,5 @@
 //! Fault injection for tests, compiled only with `--features fault-injection` (the test
-//! command enables it; a release build does not have it, which
+//! command enables it; a build without the feature does not have it, which
 //! `scripts/check_release_build.sh` checks), and then active only with
 //! `session.fault_injection = true`: a frame carrying one of these labels makes its step
 //! (on a compute thread) panic or stall, the only way tests can prove a panicking session leaves the others
