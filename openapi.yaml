@@ -83,6 +83,8 @@ paths:
             Also list the closed and failed sessions the service still keeps (their final
             state, outcome and close reason), newest first after the live ones. How many and
             for how long is bounded by `history.recent_sessions` and `history.recent_ttl_s`.
+            With a store, those are the sessions closed that recently by any node, before a
+            restart too.
           schema: { type: boolean, default: false }
       responses:
         '401': { $ref: '#/components/responses/Problem' }
@@ -214,7 +216,11 @@ paths:
         `dropped` counts the oldest ones gone). A session that closed or failed stays
         readable here (and in `GET /v1/sessions?include_recent=true`, `/graph` and
         `/map.png`) for `history.recent_ttl_s` seconds, at most `history.recent_sessions`
-        of them. Page with `after_seq` = the previous page's `next_after_seq`.
+        of them. With a store, a closed session's decisions are paged from it (all of them,
+        until `storage.retention_closed_s`), and its first read after a restart or on
+        another node reads its graph and map back from its stored frames (the request
+        waits for that replay). Page with `after_seq` = the previous page's
+        `next_after_seq`.
       parameters:
         - name: after_seq
           in: query

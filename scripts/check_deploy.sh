@@ -6,11 +6,13 @@
 #     --strict, versions pinned below), then checks them against sgnav itself: the config
 #     keys and SGNAV__* variables name real fields, the probes name real routes, the
 #     container port is server.listen's, the grace period covers the drain, and the
-#     proxy's server list matches the StatefulSet.
+#     proxy's server list matches the StatefulSet (the same ring in its HTTP and gRPC
+#     backends).
 #  3. Both haproxy.cfg files: `haproxy -c` (a warning fails too).
 #  4. deploy/haproxy/haproxy.cfg in action: HAProxy in front of three stub nodes on
 #     loopback (session ids stick to one node and spread over all, a node whose /readyz
-#     fails loses only its own sessions and gets them back, gRPC gets 404).
+#     fails loses only its own sessions and gets them back). gRPC routing needs real
+#     HTTP/2 nodes: tests/failover.rs checks it with real sgnav nodes.
 # Installs what it needs on first use (pinned, into .cache/deploy-check/venv; Debian's
 # haproxy with apt-get when missing); later runs take a few seconds. Exits non-zero on any
 # failure.
@@ -192,9 +194,17 @@ def check(path):
     svc = by.get(("Service", sts["spec"]["serviceName"]))
     if not svc or svc["spec"].get("clusterIP") != "None":
         out.append(f"serviceName {sts['spec']['serviceName']} is not a headless Service")
-    servers = re.findall(r'^\s*server (\S+) "([^"]+)"', open(proxy_cfg).read(), re.M)
+    # Each backend (HTTP, gRPC) lists the pods in order, with the same ids: one hash ring.
+    rings = {}
+    for section in re.split(r"^backend ", open(proxy_cfg).read(), flags=re.M)[1:]:
+        rings[section.split(None, 1)[0]] = re.findall(r'^\s*server (\S+) "([^"]+)" id (\d+)', section, re.M)
+    if sorted(rings) != ["sgnav_grpc", "sgnav_nodes"]:
+        out.append(f"haproxy.cfg backends are {sorted(rings)}, expected sgnav_grpc and sgnav_nodes")
+    if len({tuple(r) for r in rings.values()}) > 1:
+        out.append("haproxy.cfg: sgnav_grpc and sgnav_nodes list different servers or ids")
+    servers = rings.get("sgnav_nodes", [])
     svc_name = sts["spec"]["serviceName"]
-    for i, (name, addr) in enumerate(servers):
+    for i, (name, addr, _) in enumerate(servers):
         if name != f"sgnav-{i}" or not addr.startswith(f"sgnav-{i}.{svc_name}.") or not addr.endswith(f":{port}"):
             out.append(f"haproxy.cfg server {name} {addr} is not pod sgnav-{i} of {svc_name} on port {port}")
     if sts["spec"]["replicas"] > len(servers):
@@ -329,9 +339,6 @@ try:
     settle(lambda m: set(m.values()) == {"node2"})
     if where(ids) != first:
         bad.append("node2's sessions did not come back to it")
-    code, body = get("/sgnav.v1.Navigator/CreateSession", "POST", {"content-type": "application/grpc"})
-    if code != 404:
-        bad.append(f"a gRPC call got {code}, expected 404")
 finally:
     hp.terminate()
     hp.wait(timeout=5)
@@ -343,7 +350,7 @@ if bad:
     print(open(os.path.join(work, "haproxy.log")).read()[-3000:], file=sys.stderr)
     sys.exit(1)
 print(f"check_deploy: routing: 300 session ids stick to one node each ({'/'.join(str(spread[n]) for n in sorted(spread))}), "
-      f"creates round-robin, a node out of /readyz loses only its own sessions and gets them back, gRPC gets 404")
+      f"creates round-robin, a node out of /readyz loses only its own sessions and gets them back")
 PYEOF
 
 say "all checks passed"

@@ -46,6 +46,7 @@ pub struct Metrics {
     pub restore_divergences: Counter,
     /// Restores that started from a stored snapshot instead of the first frame.
     pub restored_from_snapshots: Counter,
+    pub closed_sessions_rebuilt: Counter,
     /// Stored snapshots a restore could not use (another format or configuration): the
     /// session was replayed from its first frame instead.
     pub snapshot_fallbacks: Counter,
@@ -84,6 +85,7 @@ impl Metrics {
         let restored_sessions = Counter::default();
         let restore_divergences = Counter::default();
         let restored_from_snapshots = Counter::default();
+        let closed_sessions_rebuilt = Counter::default();
         let snapshot_fallbacks = Counter::default();
         registry.register("frames", "Frames received, by outcome", frames.clone());
         registry.register("decisions", "Decisions returned", decisions.clone());
@@ -133,6 +135,11 @@ impl Metrics {
             restored_from_snapshots.clone(),
         );
         registry.register(
+            "closed_sessions_rebuilt",
+            "Closed sessions read back from the store into the history (their stored frames replayed, never the LLM asked), once per session until the history drops them",
+            closed_sessions_rebuilt.clone(),
+        );
+        registry.register(
             "snapshot_fallbacks",
             "Stored snapshots a restore could not use (replayed from the first frame instead)",
             snapshot_fallbacks.clone(),
@@ -157,6 +164,7 @@ impl Metrics {
             restored_sessions,
             restore_divergences,
             restored_from_snapshots,
+            closed_sessions_rebuilt,
             snapshot_fallbacks,
             storage,
         }

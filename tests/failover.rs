@@ -20,7 +20,7 @@
 mod common;
 
 use common::store::{
-    Streamer, comparable, create_sessions, drive_through_faults, free_port, postgres_url,
+    Streamer, comparable, create_sessions, drive_through_faults, free_port, post_at, postgres_url,
     session_id, spawn_node, wait_ready,
 };
 use common::world::{Robot, Room};
@@ -87,6 +87,63 @@ impl Node {
             .expect("kill");
         assert!(status.success(), "kill {sig} {}", self.name);
     }
+}
+
+/// Debian's HAProxy with `deploy/haproxy/haproxy.cfg` in front of `nodes`, on a free port:
+/// the process and the proxy's base URL.
+fn start_proxy(haproxy: &str, nodes: &[Node]) -> (tokio::process::Child, String) {
+    let proxy_port = free_port();
+    let child = tokio::process::Command::new(haproxy)
+        .args(["-db", "-f"])
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/deploy/haproxy/haproxy.cfg"
+        ))
+        .env("SGNAV_PROXY_BIND", format!("127.0.0.1:{proxy_port}"))
+        .envs(nodes.iter().enumerate().map(|(n, node)| {
+            (
+                format!("SGNAV_NODE{}", n + 1),
+                format!("127.0.0.1:{}", node.port),
+            )
+        }))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .kill_on_drop(true)
+        .spawn()
+        .expect("start haproxy");
+    (child, format!("http://127.0.0.1:{proxy_port}"))
+}
+
+fn start_nodes(url: &str, env: &[(&str, &str)]) -> Vec<Node> {
+    (0..NODES)
+        .map(|n| {
+            let name = format!("node{}", n + 1);
+            let port = free_port();
+            let mut all = vec![("SGNAV__STORAGE__NODE_ID", name.as_str())];
+            all.extend_from_slice(env);
+            let child = spawn_node(port, url, &all);
+            Node {
+                name,
+                port,
+                child: Some(child),
+            }
+        })
+        .collect()
+}
+
+/// The store, as no node.
+async fn observer(url: &str) -> sgnav::storage::Storage {
+    sgnav::storage::Storage::open(
+        &sgnav::storage::StorageConfig {
+            url: url.to_string(),
+            node_id: "observer".to_string(),
+            ..Default::default()
+        },
+        Default::default(),
+    )
+    .await
+    .expect("open store")
+    .expect("a store")
 }
 
 /// Which node owns each session now, from the store.
@@ -157,63 +214,21 @@ async fn a_killed_and_a_paused_node_lose_no_frame_and_never_share_a_session() {
     }
     reference.stop().await.expect("stop reference");
 
-    let mut nodes: Vec<Node> = (0..NODES)
-        .map(|n| {
-            let name = format!("node{}", n + 1);
-            let port = free_port();
-            let child = spawn_node(
-                port,
-                &url,
-                &[
-                    ("SGNAV__STORAGE__NODE_ID", &name),
-                    ("SGNAV__STORAGE__LEASE_S", LEASE_S),
-                    // Taken-over sessions restore from a snapshot.
-                    ("SGNAV__STORAGE__SNAPSHOT_EVERY_FRAMES", "8"),
-                ],
-            );
-            Node {
-                name,
-                port,
-                child: Some(child),
-            }
-        })
-        .collect();
+    let mut nodes = start_nodes(
+        &url,
+        &[
+            ("SGNAV__STORAGE__LEASE_S", LEASE_S),
+            // Taken-over sessions restore from a snapshot.
+            ("SGNAV__STORAGE__SNAPSHOT_EVERY_FRAMES", "8"),
+        ],
+    );
     for n in &nodes {
         wait_ready(&client, &n.base()).await;
     }
-    let proxy_port = free_port();
-    let proxy = format!("http://127.0.0.1:{proxy_port}");
-    let mut haproxy = tokio::process::Command::new(haproxy)
-        .args(["-db", "-f"])
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/deploy/haproxy/haproxy.cfg"
-        ))
-        .env("SGNAV_PROXY_BIND", format!("127.0.0.1:{proxy_port}"))
-        .envs((0..NODES).map(|n| {
-            (
-                format!("SGNAV_NODE{}", n + 1),
-                format!("127.0.0.1:{}", nodes[n].port),
-            )
-        }))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .kill_on_drop(true)
-        .spawn()
-        .expect("start haproxy");
+    let (mut haproxy, proxy) = start_proxy(haproxy, &nodes);
     wait_ready(&client, &proxy).await;
 
-    let store = sgnav::storage::Storage::open(
-        &sgnav::storage::StorageConfig {
-            url: url.clone(),
-            node_id: "observer".to_string(),
-            ..Default::default()
-        },
-        Default::default(),
-    )
-    .await
-    .expect("open store")
-    .expect("a store");
+    let store = observer(&url).await;
 
     // Any node creates sessions (the proxy spreads creations); each then lives on the
     // node its id hashes to.
@@ -379,4 +394,155 @@ async fn a_killed_and_a_paused_node_lose_no_frame_and_never_share_a_session() {
             let _ = c.start_kill();
         }
     }
+}
+
+/// A session's gRPC calls that carry its id in the `sgnav-session-id` metadata reach, through
+/// the proxy, the node its HTTP requests reach: frames alternate between a gRPC `Navigate`
+/// stream and HTTP, and with a lease that never runs out during the test, a call reaching
+/// any other node would be refused (`session-owned-elsewhere`). Without the metadata,
+/// calls go round-robin and some are refused, so the metadata is what routes them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn grpc_through_the_proxy_reaches_the_node_its_http_requests_reach() {
+    use sgnav::api::pb;
+    use sgnav::api::pb::navigator_client::NavigatorClient;
+    use tokio_stream::StreamExt;
+    let (Some(url), Some(haproxy)) = (postgres_url(), haproxy()) else {
+        return;
+    };
+    let room = Room::simple();
+    let client = reqwest::Client::new();
+    let nodes = start_nodes(&url, &[("SGNAV__STORAGE__LEASE_S", "600")]);
+    for n in &nodes {
+        wait_ready(&client, &n.base()).await;
+    }
+    let (mut haproxy, proxy) = start_proxy(haproxy, &nodes);
+    wait_ready(&client, &proxy).await;
+    let mut grpc = None;
+    for _ in 0..200 {
+        if let Ok(c) = NavigatorClient::connect(proxy.clone()).await {
+            grpc = Some(c);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+    let mut grpc = grpc.expect("grpc through the proxy");
+    let k = camera();
+    // Each session's id and its last frame.
+    let mut sessions = Vec::new();
+    for i in 0..6 {
+        // Created through the proxy by whichever node it picks.
+        let id = loop {
+            match grpc
+                .create_session(common::grpc_create_request("bed"))
+                .await
+            {
+                Ok(s) => break s.into_inner().session_id,
+                // The gRPC backend's health checks may not have passed yet.
+                Err(e) if e.code() == tonic::Code::Unavailable => {
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                Err(e) => panic!("create over grpc: {e}"),
+            }
+        };
+        let (tx, rx) = tokio::sync::mpsc::channel::<pb::NavigateRequest>(2);
+        let mut responses = grpc
+            .navigate(with_id(
+                &id,
+                tokio_stream::wrappers::ReceiverStream::new(rx),
+            ))
+            .await
+            .expect("navigate through the proxy")
+            .into_inner();
+        let mut robot = robot(i);
+        let mut last = None;
+        for seq in 0..8u64 {
+            let frame = common::grpc_frame(seq, &robot, &room, &k);
+            let action = if seq % 2 == 0 {
+                tx.send(pb::NavigateRequest {
+                    session_id: id.clone(),
+                    frame: Some(frame.clone()),
+                })
+                .await
+                .expect("send");
+                let resp = responses.next().await.expect("response").expect("ok");
+                match resp.result {
+                    Some(pb::navigate_response::Result::Decision(d)) => d.action,
+                    other => panic!("session {i} seq {seq} over grpc: {other:?}"),
+                }
+            } else {
+                let (status, text) =
+                    post_at(&client, &proxy, &id, &frame_json(seq, &robot, &room, &k)).await;
+                assert_eq!(status, 200, "session {i} seq {seq} over http: {text}");
+                let d: Value = serde_json::from_str(&text).expect("decision");
+                d["action"].as_str().expect("action").to_string()
+            };
+            last = Some((frame, action.clone()));
+            robot.apply(&action, &room);
+        }
+        drop(tx);
+        let (frame, action) = last.expect("a last frame");
+        // Unary calls are routed the same way: the last frame re-sent gets its decision.
+        let again = grpc
+            .submit_frame(with_id(
+                &id,
+                pb::SubmitFrameRequest {
+                    session_id: id.clone(),
+                    frame: Some(frame.clone()),
+                },
+            ))
+            .await
+            .expect("re-sent frame over grpc through the proxy");
+        assert_eq!(again.into_inner().action, action);
+        let graph = grpc
+            .get_graph(with_id(
+                &id,
+                pb::GetGraphRequest {
+                    session_id: id.clone(),
+                    version: None,
+                },
+            ))
+            .await
+            .expect("graph over grpc through the proxy");
+        assert_eq!(graph.into_inner().session_id, id);
+        sessions.push((id, frame));
+    }
+
+    // The metadata is what routes a call: a frame whose metadata names another node's
+    // session reaches that node, which does not hold this session.
+    let store = observer(&url).await;
+    let ids: Vec<String> = sessions.iter().map(|(id, _)| id.clone()).collect();
+    let owned = owners(&store, &ids).await;
+    assert!(
+        owned.iter().all(Option::is_some),
+        "every session has an owner: {owned:?}"
+    );
+    match (1..ids.len()).find(|&j| owned[j] != owned[0]) {
+        Some(j) => {
+            let refused = grpc
+                .submit_frame(with_id(
+                    &ids[j],
+                    pb::SubmitFrameRequest {
+                        session_id: ids[0].clone(),
+                        frame: Some(sessions[0].1.clone()),
+                    },
+                ))
+                .await
+                .expect_err("routed to a node that does not hold the session");
+            assert_eq!(refused.code(), tonic::Code::Unavailable, "{refused}");
+        }
+        None => eprintln!(
+            "all {} sessions hash to one node: the misrouting check is skipped",
+            ids.len()
+        ),
+    }
+    let _ = haproxy.start_kill();
+    drop(nodes);
+}
+
+/// `message` with the session's id in the metadata the proxy routes gRPC calls on.
+fn with_id<T>(id: &str, message: T) -> tonic::Request<T> {
+    let mut req = tonic::Request::new(message);
+    req.metadata_mut()
+        .insert("sgnav-session-id", id.parse().expect("metadata value"));
+    req
 }

@@ -132,7 +132,14 @@ async fn restart_case(url: String, snapshot_every: u64) {
         Some(0.0)
     );
 
-    // Closed sessions stay readable as history after another restart.
+    // Closed sessions stay readable as history after another restart: decisions, graph
+    // (the last one, and an earlier version) and map, as they were before the close.
+    let graph_before = second.get_json(&format!("/v1/sessions/{id}/graph")).await;
+    let mid_version = page_version(&second, &id, 18).await;
+    let mid_graph = second
+        .get_json(&format!("/v1/sessions/{id}/graph?version={mid_version}"))
+        .await;
+    let map_before = map_png(&client, &second, &id).await;
     let resp = client
         .delete(second.url(&format!("/v1/sessions/{id}")))
         .send()
@@ -160,6 +167,24 @@ async fn restart_case(url: String, snapshot_every: u64) {
     .await;
     second.stop().await.expect("stop second");
     let third = TestServer::start(with_store(url.clone())).await;
+    // Listed as recent from the store, before anything read it back.
+    let list = third.get_json("/v1/sessions?include_recent=true").await;
+    let listed: Vec<(&str, &str)> = list["sessions"]
+        .as_array()
+        .expect("sessions")
+        .iter()
+        .map(|s| {
+            (
+                s["session_id"].as_str().unwrap_or(""),
+                s["state"].as_str().unwrap_or(""),
+            )
+        })
+        .collect();
+    // (Other tests' sessions share a PostgreSQL database with this one.)
+    assert!(
+        listed.contains(&(id.as_str(), "closed")),
+        "recent sessions after a restart: {listed:?}"
+    );
     let page = third
         .get_json(&format!("/v1/sessions/{id}/decisions?limit=10"))
         .await;
@@ -179,6 +204,38 @@ async fn restart_case(url: String, snapshot_every: u64) {
         .filter_map(|d| d["decision"]["seq"].as_u64())
         .collect();
     assert_eq!(seqs, (10..24).collect::<Vec<u64>>());
+    assert_eq!(
+        third.get_json(&format!("/v1/sessions/{id}/graph")).await,
+        graph_before,
+        "the closed session's last graph, read back from the store"
+    );
+    assert_eq!(
+        third
+            .get_json(&format!("/v1/sessions/{id}/graph?version={mid_version}"))
+            .await,
+        mid_graph,
+        "an earlier graph version of the closed session"
+    );
+    assert_eq!(
+        map_png(&client, &third, &id).await,
+        map_before,
+        "the closed session's last map, byte for byte"
+    );
+    let metrics = third.get_text("/metrics").await;
+    assert_eq!(
+        common::metric(&metrics, "sgnav_closed_sessions_rebuilt_total"),
+        Some(1.0),
+        "read back once, for all of those reads"
+    );
+    assert_eq!(
+        common::metric(&metrics, "sgnav_restore_divergences_total"),
+        Some(0.0)
+    );
+    assert_eq!(
+        common::metric(&metrics, "sgnav_restored_sessions_total"),
+        Some(0.0),
+        "a closed session is read back, not restored"
+    );
     let resp = client
         .get(third.url(&format!("/v1/sessions/{id}")))
         .send()
@@ -186,6 +243,29 @@ async fn restart_case(url: String, snapshot_every: u64) {
         .expect("get");
     assert_eq!(resp.status(), 404, "a closed session is history, not live");
     third.stop().await.expect("stop third");
+}
+
+/// The graph version right after the decision at `seq`, from the decisions page.
+async fn page_version(server: &TestServer, id: &str, seq: u64) -> u64 {
+    let page = server
+        .get_json(&format!(
+            "/v1/sessions/{id}/decisions?after_seq={}&limit=1",
+            seq - 1
+        ))
+        .await;
+    page["decisions"][0]["graph_version"]
+        .as_u64()
+        .expect("graph_version")
+}
+
+async fn map_png(client: &reqwest::Client, server: &TestServer, id: &str) -> Vec<u8> {
+    let resp = client
+        .get(server.url(&format!("/v1/sessions/{id}/map.png")))
+        .send()
+        .await
+        .expect("map");
+    assert_eq!(resp.status(), 200, "map of {id}");
+    resp.bytes().await.expect("map bytes").to_vec()
 }
 
 const CRASH_SESSIONS: usize = 20;

@@ -147,7 +147,8 @@ pub async fn authorize_frame(
         .map_err(|wait_s| ApiError::frame_rate(who, wait_s))
 }
 
-/// Restores session `id` if the store has it, then checks that `who` may do `access` on
+/// Restores session `id` if the store has it open (for a read, reads it back into the
+/// history if the store has it closed), then checks that `who` may do `access` on
 /// it: robots only on the sessions they created. An unknown id is 404 (after the role
 /// check for viewers and admins, after the owner lookup for robots).
 pub async fn authorize_session(
@@ -159,6 +160,9 @@ pub async fn authorize_session(
     let retry_after_s = registry.config().session.retry_after_s;
     let reject = |e| ApiError::from_session(e, retry_after_s);
     registry.load(id).await.map_err(reject)?;
+    if access == Access::ReadSession {
+        registry.load_closed(id).await.map_err(reject)?;
+    }
     if who.role == Role::Robot {
         let owner = registry.owner_of(id).await.map_err(reject)?;
         who.check(access, owner.as_deref())?;

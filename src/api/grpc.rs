@@ -114,6 +114,8 @@ impl Navigator for NavigatorService {
         let sessions = self
             .registry
             .list(include_recent)
+            .await
+            .map_err(|e| self.reject(ApiError::from_session(e, self.retry_after_s())))?
             .iter()
             .filter(|s| who.sees(s.owner.as_deref()))
             .map(conv::session)

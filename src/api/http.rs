@@ -146,7 +146,11 @@ async fn list_sessions(
     let params = query_params(query)?;
     let include_recent =
         query_value::<bool>(&params, "include_recent", "true or false")?.unwrap_or(false);
-    let mut sessions = st.registry.list(include_recent);
+    let mut sessions = st
+        .registry
+        .list(include_recent)
+        .await
+        .map_err(|e| ApiError::from_session(e, st.retry_after_s()))?;
     sessions.retain(|s| who.sees(s.owner.as_deref()));
     Ok(axum::Json(SessionList { sessions }))
 }

@@ -220,6 +220,9 @@ impl Actor {
             let _ = self.events.send(SessionEvent::Closed { reason });
             return reason;
         }
+        // Before the lease is ended or the session closed in the store: written under
+        // this node's epoch, which nobody else holds until then.
+        self.final_snapshot().await;
         let now = unix_now_s();
         self.info.send_modify(|i| {
             if i.state != SessionState::Failed {

@@ -5,6 +5,7 @@
 //! graph and map come from the snapshots each actor publishes ([`super::reads`]), never
 //! through its mailbox.
 
+mod closed;
 mod decode;
 mod frames;
 mod lookups;
@@ -151,15 +152,39 @@ pub enum CreateError {
     Internal(String),
 }
 
-/// What a session starts with besides its spec.
+/// What a live session starts with besides its spec.
 struct Started<'a> {
+    seed: Seed<'a>,
+    /// Its place among the live sessions, given back when the actor ends.
+    seat: Seat,
+}
+
+/// What any session's actor is built with besides its spec.
+struct Seed<'a> {
     created_at_s: f64,
     owner: Option<&'a str>,
     llm_question_budget: Option<u64>,
-    /// Its place among the live sessions, given back when the actor ends.
-    seat: Seat,
     /// The ownership epoch this node holds it at (1 for a new session).
     epoch: i64,
+}
+
+/// Where a built actor's reasoner gets its answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Answers {
+    /// A live session: an `llm` session asks the shared LLM pool.
+    Live,
+    /// A closed session read back from the store: an `llm` session's answers come only
+    /// from its frames' tapes (a call missing from them is answered by the embedded
+    /// reasoner), so reading it back never asks the LLM and needs none configured.
+    Taped,
+}
+
+/// An actor, and the handle that routes to it, not yet started.
+struct Built {
+    actor: Actor,
+    handle: SessionHandle,
+    rx: mpsc::Receiver<Command>,
+    info: SessionInfo,
 }
 
 pub struct Registry {
@@ -185,6 +210,9 @@ pub struct Registry {
     /// Held while a session is restored from the store, so two first requests for it
     /// restore it once.
     restoring: tokio::sync::Mutex<()>,
+    /// Closed sessions being read back from the store, so concurrent first reads of one
+    /// rebuild it once.
+    rebuilding: DashMap<Arc<str>, Arc<tokio::sync::OnceCell<()>>>,
     /// Places held by live sessions, in all and per owner (exact limits).
     seats: Arc<Seats>,
     /// Where every session's per-frame work runs, off the async workers.
@@ -216,6 +244,7 @@ impl Registry {
             history,
             storage,
             restoring: tokio::sync::Mutex::new(()),
+            rebuilding: DashMap::new(),
             seats: Arc::new(Seats::default()),
             sessions: DashMap::new(),
             reasoner,
@@ -325,11 +354,13 @@ impl Registry {
             id,
             spec,
             Started {
-                created_at_s,
-                owner,
-                llm_question_budget: creator.llm_question_budget,
+                seed: Seed {
+                    created_at_s,
+                    owner,
+                    llm_question_budget: creator.llm_question_budget,
+                    epoch: 1,
+                },
                 seat,
-                epoch: 1,
             },
             None,
         )?;
@@ -338,21 +369,23 @@ impl Registry {
         Ok(info)
     }
 
-    /// Starts the actor of a session (new, or restored with the frames to replay).
-    fn spawn(
-        self: &Arc<Self>,
+    /// Builds the actor of a session (new, restored with the frames to replay, or closed
+    /// and read back from the store) and the handle that routes to it; its history log
+    /// is opened. Nothing runs yet.
+    fn build(
+        &self,
         id: Arc<str>,
         spec: Arc<SessionSpec>,
-        started: Started<'_>,
+        seed: Seed<'_>,
         restore: Option<Stored>,
-    ) -> Result<SessionInfo, CreateError> {
-        let Started {
+        answers: Answers,
+    ) -> Result<Built, CreateError> {
+        let Seed {
             created_at_s,
             owner,
             llm_question_budget,
-            seat,
             epoch,
-        } = started;
+        } = seed;
         let params = spec.nav_params(&self.cfg);
         let info = SessionInfo {
             session_id: id.to_string(),
@@ -382,6 +415,7 @@ impl Registry {
         let cancel = CancellationToken::new();
         let moved = Arc::new(AtomicBool::new(false));
         let llm = match (spec.options.reasoner, &self.llm) {
+            (sgnav_core::navigation::Reasoner::Llm, _) if answers == Answers::Taped => None,
             (sgnav_core::navigation::Reasoner::Llm, Some(pool)) => {
                 Some(Arc::new(LlmReasoner::new(
                     pool.clone(),
@@ -398,10 +432,20 @@ impl Registry {
             }
             _ => None,
         };
-        let tape = llm.as_ref().map(|r| {
-            let live: Arc<dyn Reasoner> = r.clone();
-            Arc::new(TapeReasoner::new(live))
-        });
+        let tape = match (&llm, spec.options.reasoner) {
+            (Some(r), _) => {
+                let live: Arc<dyn Reasoner> = r.clone();
+                Some(Arc::new(TapeReasoner::new(live)))
+            }
+            (None, sgnav_core::navigation::Reasoner::Llm) => {
+                let embedded: Arc<dyn Reasoner> = Arc::new(self.embedded.clone());
+                Some(Arc::new(TapeReasoner::with_provenance(
+                    embedded,
+                    sgnav_core::graph::Provenance::Llm,
+                )))
+            }
+            (None, _) => None,
+        };
         let reasoner: Arc<dyn Reasoner> = match &tape {
             Some(t) => t.clone(),
             None => self.reasoner.clone(),
@@ -410,6 +454,7 @@ impl Registry {
             stored,
             params: params.clone(),
             reasoner: reasoner.clone(),
+            reading: answers == Answers::Taped,
         });
         let nav = Navigator::new(params, reasoner)
             .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?;
@@ -467,8 +512,33 @@ impl Registry {
                 self.cfg.session.mailbox_capacity + 1,
             )),
             epoch,
-            moved: moved.clone(),
+            moved,
         };
+        Ok(Built {
+            actor,
+            handle,
+            rx,
+            info,
+        })
+    }
+
+    /// Starts the actor of a live session (new, or restored with the frames to replay).
+    fn spawn(
+        self: &Arc<Self>,
+        id: Arc<str>,
+        spec: Arc<SessionSpec>,
+        started: Started<'_>,
+        restore: Option<Stored>,
+    ) -> Result<SessionInfo, CreateError> {
+        let Started { seed, seat } = started;
+        let Built {
+            actor,
+            handle,
+            rx,
+            info,
+        } = self.build(id.clone(), spec, seed, restore, Answers::Live)?;
+        let cancel = handle.cancel.clone();
+        let moved = handle.moved.clone();
         self.sessions.insert(id.clone(), handle);
         self.metrics.active_sessions.inc();
         let registry = Arc::downgrade(self);

@@ -28,6 +28,7 @@ pub use records::{
 
 use prometheus_client::metrics::counter::Counter;
 use serde::{Deserialize, Serialize};
+use sgnav_client::wire::SessionInfo;
 use sqlx::any::{AnyPoolOptions, install_default_drivers};
 use sqlx::{AnyPool, Row};
 use std::sync::Arc;
@@ -487,6 +488,31 @@ impl Storage {
         .fetch_optional(&self.inner.pool)
         .await?;
         row.map(|r| records::session_from_row(&r)).transpose()
+    }
+
+    /// The final states of the sessions closed at or after `since_s`, the latest closed
+    /// first, at most `limit`.
+    pub async fn recently_closed(
+        &self,
+        since_s: f64,
+        limit: usize,
+    ) -> Result<Vec<SessionInfo>, StorageError> {
+        let rows = sqlx::query(
+            "SELECT final_info FROM sessions WHERE closed_at_s IS NOT NULL \
+             AND closed_at_s >= $1 AND final_info IS NOT NULL \
+             ORDER BY closed_at_s DESC, id LIMIT $2",
+        )
+        .bind(since_s)
+        .bind(i64::try_from(limit).unwrap_or(i64::MAX))
+        .fetch_all(&self.inner.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let text: String = r.try_get("final_info")?;
+                serde_json::from_str::<SessionInfo>(&text)
+                    .map_err(|e| StorageError::Corrupt(format!("final session info: {e}")))
+            })
+            .collect()
     }
 
     /// Frames with `seq > after_seq`, in order, at most `limit`.

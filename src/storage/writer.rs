@@ -228,8 +228,11 @@ async fn commit(
                 results.push(Ok(()));
             }
             Op::PutSnapshot(snap) => {
+                // Only the epoch is checked: a session's last snapshot may follow its close
+                // (a delete closes it before its actor stops), and is what a closed
+                // session is read back from.
                 let current = rows.get(snap.session_id.as_str()).copied().flatten();
-                if !current.is_some_and(|o| o.epoch == snap.epoch && !o.closed) {
+                if current.is_none_or(|o| o.epoch != snap.epoch) {
                     results.push(Err(fenced(&snap.session_id, snap.epoch)));
                     continue;
                 }

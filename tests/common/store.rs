@@ -40,8 +40,18 @@ pub async fn post(
     id: &str,
     body: &Value,
 ) -> (u16, String) {
+    post_at(client, &server.base, id, body).await
+}
+
+/// [`post`] to the server (or proxy) at `base`.
+pub async fn post_at(
+    client: &reqwest::Client,
+    base: &str,
+    id: &str,
+    body: &Value,
+) -> (u16, String) {
     let resp = client
-        .post(server.url(&format!("/v1/sessions/{id}/frames")))
+        .post(format!("{base}/v1/sessions/{id}/frames"))
         .json(body)
         .send()
         .await

@@ -5,6 +5,7 @@ too-many-sessions with retries: test_retries.py)."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import Any
 
 import grpc
@@ -162,19 +163,24 @@ def test_client_side_checks_run_before_sending(server: Server) -> None:
 # --- Mapping without a server ------------------------------------------------------------
 
 
+def documented_slugs() -> dict[str, int]:
+    """The slugs and statuses openapi.yaml's description lists (`slug (status...)`)."""
+    spec = (Path(__file__).resolve().parents[3] / "openapi.yaml").read_text()
+    listed = spec.split("urn:sgnav:problem:<slug>`:", 1)[1].split("\n  license:", 1)[0]
+    listed = " ".join(listed.split())
+    return {m[0]: int(m[1]) for m in re.findall(r"(?:^|[,:] )([a-z]+(?:-[a-z]+)*) \((\d{3})", listed)}
+
+
 def test_every_documented_slug_has_its_class() -> None:
-    documented = {
-        "malformed-request", "session-not-found", "route-not-found", "method-not-allowed",
-        "stale-sequence", "payload-too-large", "invalid-input", "unsupported-option",
-        "session-busy", "too-many-sessions", "session-failed", "internal", "draining",
-        "storage-unavailable", "unauthenticated", "forbidden",
-        "quota-exceeded", "session-owned-elsewhere",
-    }  # fmt: skip
+    slugs = documented_slugs()
+    assert len(slugs) >= 19, slugs
+    documented = set(slugs)
     classes = errors.problem_classes()
     assert set(classes) == documented == set(SLUG_STATUS)
     assert len(set(classes.values())) == len(documented)
     for slug, cls in classes.items():
         status, title = SLUG_STATUS[slug]
+        assert status == slugs[slug], f"{slug}: openapi.yaml says {slugs[slug]}"
         e = problem_error(Problem(type=f"urn:sgnav:problem:{slug}", title=title, status=status, detail="d"))
         assert type(e) is cls and e.slug == slug and e.status == status
 

@@ -1,6 +1,6 @@
 //! What the actor writes to the store besides a frame's own record: a decision whose
-//! commit failed (made durable before any later frame), the periodic snapshot of the
-//! navigator, and what a write refused for a stale epoch means (the session moved to
+//! commit failed (made durable before any later frame), the periodic and final snapshots
+//! of the navigator, and what a write refused for a stale epoch means (the session moved to
 //! another node).
 
 use super::{Actor, unix_now_s};
@@ -62,11 +62,26 @@ impl Actor {
     /// after the last stored frame. A failure is logged: the frames are stored, so a
     /// restore then replays more of them.
     pub(super) async fn maybe_snapshot(&mut self) {
+        if self.since_snapshot >= self.snapshot_every {
+            self.snapshot().await;
+        }
+    }
+
+    /// Stores the navigator's last state as a session ends and stays in the store (closed,
+    /// or left open by a shutdown) when frames came since the last snapshot: a restore
+    /// after a shutdown, or reading a long closed session back, then replays none. Not
+    /// with `snapshot_every_frames = 0` (snapshots off).
+    pub(super) async fn final_snapshot(&mut self) {
+        if self.since_snapshot > 0 {
+            self.snapshot().await;
+        }
+    }
+
+    async fn snapshot(&mut self) {
         let Some(storage) = self.storage.clone() else {
             return;
         };
         if self.snapshot_every == 0
-            || self.since_snapshot < self.snapshot_every
             || self.pending.is_some()
             || self.failed.is_some()
             || self.is_moved()

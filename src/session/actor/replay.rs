@@ -28,6 +28,9 @@ pub(crate) struct Restore {
     pub stored: Stored,
     pub params: NavParams,
     pub reasoner: Arc<dyn Reasoner>,
+    /// A closed session read back into the history, not a live one restored: counted
+    /// apart ([`Actor::rebuild_closed`]).
+    pub reading: bool,
 }
 
 impl Actor {
@@ -54,6 +57,7 @@ impl Actor {
                 },
             params,
             reasoner,
+            reading,
         } = restore;
         let mut from_snapshot = None;
         if let Some(snapshot) = snapshot {
@@ -148,19 +152,50 @@ impl Actor {
             tokio::task::yield_now().await;
         }
         self.since_snapshot = count as u64;
-        self.metrics.restored_sessions.inc();
-        if from_snapshot.is_some() {
-            self.metrics.restored_from_snapshots.inc();
+        if reading {
+            self.metrics.closed_sessions_rebuilt.inc();
+        } else {
+            self.metrics.restored_sessions.inc();
+            if from_snapshot.is_some() {
+                self.metrics.restored_from_snapshots.inc();
+            }
         }
         self.metrics.restore_divergences.inc_by(diverged);
         tracing::info!(
             session_id = %self.id,
+            closed = reading,
             from_snapshot_seq = ?from_snapshot,
             frames = count,
             diverged,
             restore_ms = started.elapsed().as_secs_f64() * 1000.0,
             "session restored from the store"
         );
+    }
+
+    /// Reads a closed session back from the store into the history: its stored frames
+    /// replayed as a restore replays them (recording its decisions, graph versions and
+    /// map snapshots), then closed there with `info`, the final state the store kept, and
+    /// its last map. Writes nothing to the store. `false` when the replay failed: the
+    /// history then has no closed entry for it, so no half-rebuilt state is served as
+    /// its last.
+    pub(crate) async fn rebuild_closed(
+        mut self,
+        info: super::SessionInfo,
+        shutdown: CancellationToken,
+    ) -> bool {
+        if let Some((_, g)) = &self.graph {
+            self.history.record_graph(&self.id, g.clone());
+        }
+        self.replay_restored(&CancellationToken::new(), &shutdown)
+            .await;
+        if let Some(reason) = &self.failed {
+            tracing::warn!(session_id = %self.id, %reason, "a closed session could not be read back from the store");
+            return false;
+        }
+        let map = self.on_pool(|nav| nav.map_image()).await;
+        let map = self.logged(map, "final map");
+        self.history.close(&self.id, info, map);
+        true
     }
 
     /// Replaces the (fresh) navigator with the one the snapshot holds; on any error the

@@ -31,30 +31,63 @@ impl Registry {
     }
 
     /// Live sessions ordered by creation time, so listings are stable; with
-    /// `include_recent`, then the closed sessions still kept, newest first.
-    pub fn list(&self, include_recent: bool) -> Vec<SessionInfo> {
+    /// `include_recent`, then the closed sessions still kept, the latest closed first. With
+    /// a store, those are the sessions closed within `history.recent_ttl_s` (at most
+    /// `history.recent_sessions`) by any node and before any restart, not only what this
+    /// process's history holds.
+    pub async fn list(&self, include_recent: bool) -> Result<Vec<SessionInfo>, SessionError> {
         let mut all: Vec<SessionInfo> = self.sessions.iter().map(|h| h.value().info()).collect();
         all.sort_by(|a, b| {
             a.created_at_s
                 .total_cmp(&b.created_at_s)
                 .then(a.session_id.cmp(&b.session_id))
         });
-        if include_recent {
-            let live: std::collections::HashSet<String> =
-                all.iter().map(|i| i.session_id.clone()).collect();
-            // A session closing right now can be in both; the live entry wins.
-            all.extend(
-                self.history
-                    .recent()
-                    .into_iter()
-                    .filter(|i| !live.contains(&i.session_id)),
-            );
+        if !include_recent {
+            return Ok(all);
         }
-        all
+        let live: std::collections::HashSet<String> =
+            all.iter().map(|i| i.session_id.clone()).collect();
+        // A session closing right now can be in both; the live entry wins.
+        let mut recent: Vec<SessionInfo> = self
+            .history
+            .recent()
+            .into_iter()
+            .filter(|i| !live.contains(&i.session_id))
+            .collect();
+        if let Some(storage) = &self.storage {
+            let since_s = super::unix_now_s() - self.cfg.history.recent_ttl_s;
+            let stored = storage
+                .recently_closed(since_s, self.cfg.history.recent_sessions)
+                .await
+                .map_err(|e| SessionError::Storage(e.to_string()))?;
+            // The history's entry wins: it can be newer than the store's (a close being
+            // written); one read back from the store long after its close is not recent.
+            recent.retain(|i| i.closed_at_s.is_none_or(|t| t >= since_s));
+            let known: std::collections::HashSet<String> = recent
+                .iter()
+                .map(|i| i.session_id.clone())
+                .chain(live)
+                .collect();
+            recent.extend(
+                stored
+                    .into_iter()
+                    .filter(|i| !known.contains(&i.session_id)),
+            );
+            recent.sort_by(|a, b| {
+                let at = |i: &SessionInfo| i.closed_at_s.unwrap_or(f64::INFINITY);
+                at(b)
+                    .total_cmp(&at(a))
+                    .then(a.session_id.cmp(&b.session_id))
+            });
+            recent.truncate(self.cfg.history.recent_sessions);
+        }
+        all.extend(recent);
+        Ok(all)
     }
 
     /// One page of a session's decisions, with the session as it is (live) or as it
-    /// ended (recently closed).
+    /// ended (closed). A closed session's come from the store when it has one (all of
+    /// them, not only the history's ring), else from the history.
     pub async fn decisions(
         &self,
         id: &str,
@@ -62,10 +95,17 @@ impl Registry {
         limit: usize,
     ) -> Result<DecisionPage, SessionError> {
         let live = self.sessions.get(id).map(|h| h.value().info());
-        let info = match live.or_else(|| self.history.closed_info(id)) {
-            Some(info) => info,
-            None => return self.stored_decisions(id, after_seq, limit).await,
-        };
+        if live.is_none() && self.storage.is_some() {
+            match self.stored_decisions(id, after_seq, limit).await {
+                // Not closed in the store yet (its close is being written): the history
+                // has it.
+                Err(SessionError::NotFound(_)) => {}
+                page => return page,
+            }
+        }
+        let info = live
+            .or_else(|| self.history.closed_info(id))
+            .ok_or_else(|| SessionError::NotFound(id.to_string()))?;
         let page = self
             .history
             .decisions(id, after_seq, limit)

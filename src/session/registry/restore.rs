@@ -1,8 +1,7 @@
 //! The registry's side of durable sessions: restoring a session this process does not
 //! have from the store, and paging a closed session's decisions from it.
 
-use super::{Registry, SeatLimits, SessionError, SessionHandle, Started};
-use crate::session::actor::Stored;
+use super::{Registry, SeatLimits, Seed, SessionError, SessionHandle, Started};
 use crate::session::bag::{self, BagFrame, BagHeader};
 use crate::session::spec::{CreateSessionRequest, SessionSpec};
 use crate::storage::{Acquired, StorageError};
@@ -76,25 +75,9 @@ impl Registry {
                     };
                     // Owned from here: the old owner's writes are refused, so the frames
                     // read now are all the session will ever have had before this node.
-                    let snapshot = storage.latest_snapshot(id).await.map_err(storage_err)?;
-                    let kept = match snapshot {
-                        Some(snap) => Stored {
-                            decided: storage
-                                .decisions_through(id, snap.seq)
-                                .await
-                                .map_err(storage_err)?,
-                            frames: storage
-                                .frames_after(id, Some(snap.seq))
-                                .await
-                                .map_err(storage_err)?,
-                            snapshot: Some(snap),
-                        },
-                        None => Stored {
-                            snapshot: None,
-                            decided: Vec::new(),
-                            frames: storage.all_frames(id).await.map_err(storage_err)?,
-                        },
-                    };
+                    let kept = super::closed::stored_from_snapshot(storage, id)
+                        .await
+                        .map_err(storage_err)?;
                     // Counted, never refused: the session was acknowledged before.
                     let seat = self
                         .seats
@@ -103,11 +86,13 @@ impl Registry {
                         Arc::from(id),
                         Arc::new(spec),
                         Started {
-                            created_at_s: stored.created_at_s,
-                            owner: stored.owner.as_deref(),
-                            llm_question_budget: stored.llm_question_budget,
+                            seed: Seed {
+                                created_at_s: stored.created_at_s,
+                                owner: stored.owner.as_deref(),
+                                llm_question_budget: stored.llm_question_budget,
+                                epoch,
+                            },
                             seat,
-                            epoch,
                         },
                         Some(kept),
                     )
@@ -170,8 +155,8 @@ impl Registry {
         None
     }
 
-    /// A closed session's decisions from the store, when memory no longer has it (after a
-    /// restart, or past the recent-sessions window).
+    /// A closed session's decisions from the store (`NotFound` until its close is
+    /// stored).
     pub(super) async fn stored_decisions(
         &self,
         id: &str,

@@ -9,6 +9,9 @@ opens a new stream and re-sends the same frame, which the server answers with th
 same decision if it had already processed it. When a stream ends cleanly without
 answering (the server does that when it drains or when a frame is above its message
 limit), the frame is sent once more with unary ``SubmitFrame``, whose status says why.
+
+Every call about one session carries its id in the ``sgnav-session-id`` metadata, which
+a cluster's proxy routes on (deploy/README.md).
 """
 
 from __future__ import annotations
@@ -52,6 +55,10 @@ from .types import (
     Target,
     Timings,
 )
+
+# The metadata a call about one session carries its id in: a cluster's proxy
+# (deploy/haproxy) hashes on it, so the call reaches the node that holds the session.
+SESSION_ID_METADATA = "sgnav-session-id"
 
 # HTTP status for a gRPC code when the status carries no sgnav problem type.
 _CODE_STATUS = {
@@ -370,11 +377,15 @@ class GrpcTransport:
             (("authorization", f"Bearer {api_key}"),) if api_key is not None else ()
         )
 
-    def unary(self, method: str, request: Any) -> Any:
+    def session_metadata(self, session_id: str) -> tuple[tuple[str, str], ...]:
+        """The call's metadata for one session: with ``sgnav-session-id``, which a
+        cluster's proxy hashes on to reach the session's node (deploy/README.md)."""
+        return (*self.metadata, (SESSION_ID_METADATA, session_id))
+
+    def unary(self, method: str, request: Any, session_id: str | None = None) -> Any:
+        metadata = self.metadata if session_id is None else self.session_metadata(session_id)
         try:
-            return getattr(self.stub, method)(
-                request, timeout=self.timeout_s, metadata=self.metadata
-            )
+            return getattr(self.stub, method)(request, timeout=self.timeout_s, metadata=metadata)
         except grpc.RpcError as e:
             raise status_error(e, method) from e
 
@@ -382,23 +393,23 @@ class GrpcTransport:
         return session_from_pb(self.unary("CreateSession", create_to_pb(request)))
 
     def get_session(self, session_id: str) -> SessionInfo:
-        return session_from_pb(self.unary("GetSession", pb.GetSessionRequest(session_id=session_id)))
+        return session_from_pb(self.unary("GetSession", pb.GetSessionRequest(session_id=session_id), session_id))
 
     def list_sessions(self) -> list[SessionInfo]:
         resp = self.unary("ListSessions", pb.ListSessionsRequest())
         return [session_from_pb(s) for s in resp.sessions]
 
     def delete_session(self, session_id: str) -> None:
-        self.unary("DeleteSession", pb.DeleteSessionRequest(session_id=session_id))
+        self.unary("DeleteSession", pb.DeleteSessionRequest(session_id=session_id), session_id)
 
     def frames(self, session_id: str) -> GrpcFrames:
         return GrpcFrames(self, session_id)
 
     def graph(self, session_id: str) -> SceneGraph:
-        return graph_from_pb(self.unary("GetGraph", pb.GetGraphRequest(session_id=session_id)))
+        return graph_from_pb(self.unary("GetGraph", pb.GetGraphRequest(session_id=session_id), session_id))
 
     def map_image(self, session_id: str) -> MapImage:
-        m = self.unary("GetMap", pb.GetMapRequest(session_id=session_id))
+        m = self.unary("GetMap", pb.GetMapRequest(session_id=session_id), session_id)
         try:
             image = _png.decode_u8(m.data)
         except ValueError as e:
@@ -416,10 +427,12 @@ class _Stream:
     """One ``Navigate`` call: requests go in through a queue, a reader thread puts
     every response (then the error or :data:`_END`) into another."""
 
-    def __init__(self, transport: GrpcTransport) -> None:
+    def __init__(self, transport: GrpcTransport, session_id: str) -> None:
         self._requests: queue.Queue[pb.NavigateRequest | None] = queue.Queue()
         self.responses: queue.Queue[Any] = queue.Queue()
-        self._call: Any = transport.stub.Navigate(self._outgoing(), metadata=transport.metadata)
+        self._call: Any = transport.stub.Navigate(
+            self._outgoing(), metadata=transport.session_metadata(session_id)
+        )
         self._reader = threading.Thread(target=self._read, name="sgnav-navigate-reader", daemon=True)
         self._reader.start()
 
@@ -472,7 +485,7 @@ class GrpcFrames:
             if self._closed:
                 raise SgnavError("the frame stream of this session is closed")
             if self._stream is None:
-                self._stream = _Stream(self._transport)
+                self._stream = _Stream(self._transport, self._session_id)
             stream = self._stream
             stream.send(prepared)
             while True:
@@ -499,7 +512,7 @@ class GrpcFrames:
 
     def _submit_unary(self, prepared: pb.NavigateRequest) -> Decision:
         request = pb.SubmitFrameRequest(session_id=prepared.session_id, frame=prepared.frame)
-        decision = self._transport.unary("SubmitFrame", request)
+        decision = self._transport.unary("SubmitFrame", request, prepared.session_id)
         return decision_from_pb(decision)
 
     def close(self) -> None:

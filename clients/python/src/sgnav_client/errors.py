@@ -98,6 +98,13 @@ class SessionNotFoundError(ProblemError):
     slug = "session-not-found"
 
 
+class SnapshotGoneError(ProblemError):
+    """404 ``snapshot-gone``: the session exists, but the graph version or map step asked
+    for is older than what the server's history still keeps."""
+
+    slug = "snapshot-gone"
+
+
 class RouteNotFoundError(ProblemError):
     """404 ``route-not-found``: no such HTTP route (wrong base URL or server version)."""
 
@@ -194,6 +201,7 @@ _BY_SLUG: dict[str, type[ProblemError]] = {
         UnauthenticatedError,
         ForbiddenError,
         SessionNotFoundError,
+        SnapshotGoneError,
         RouteNotFoundError,
         MethodNotAllowedError,
         StaleSequenceError,
@@ -218,6 +226,7 @@ SLUG_STATUS: dict[str, tuple[int, str]] = {
     "unauthenticated": (401, "Authentication required"),
     "forbidden": (403, "Forbidden"),
     "session-not-found": (404, "Session not found"),
+    "snapshot-gone": (404, "Snapshot no longer kept"),
     "route-not-found": (404, "Route not found"),
     "method-not-allowed": (405, "Method not allowed"),
     "stale-sequence": (409, "Stale frame sequence number"),
