@@ -377,6 +377,8 @@ async fn recovery(
         Running::with(move |cfg| {
             cfg.storage.url = url;
             cfg.storage.snapshot_every_frames = snapshot_every;
+            // By count only (0: none, not even the last one at the restart).
+            cfg.storage.snapshot_every_s = 0.0;
         })
     };
     let server = start(db.url()).await?;

@@ -35,6 +35,8 @@ async fn restore_case(name: &str, snapshot_every: u64) {
         move |c: &mut sgnav::config::Config| {
             c.storage.url = url;
             c.storage.snapshot_every_frames = snapshot_every;
+            // By count only: 0 is no snapshots at all.
+            c.storage.snapshot_every_s = 0.0;
             c.llm.endpoints = vec![stub_endpoint(llm)];
         }
     };

@@ -65,6 +65,8 @@ async fn restart_case(url: String, snapshot_every: u64) {
         move |c: &mut sgnav::config::Config| {
             c.storage.url = url;
             c.storage.snapshot_every_frames = snapshot_every;
+            // By count only: 0 is no snapshots at all.
+            c.storage.snapshot_every_s = 0.0;
         }
     };
     let first = TestServer::start(with_store(url.clone())).await;
@@ -584,4 +586,59 @@ async fn a_snapshot_from_another_configuration_falls_back_to_a_full_replay() {
     );
     second.stop().await.expect("stop second");
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Snapshots by time: with a period shorter than any frame, every acknowledged frame is
+/// followed by one; with snapshots off by count and by time, none (not even at the end).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn snapshots_are_taken_by_time_as_well_as_by_count() {
+    for (name, every_s, expected) in [("snapshot-by-time", 1e-6, 6.0), ("snapshot-off", 0.0, 0.0)] {
+        let (url, dir) = sqlite_url(name);
+        let room = Room::simple();
+        let client = reqwest::Client::new();
+        let store_url = url.clone();
+        let server = TestServer::start(move |c| {
+            c.storage.url = url;
+            c.storage.snapshot_every_frames = 0;
+            c.storage.snapshot_every_s = every_s;
+        })
+        .await;
+        let id = session_id(&client, &server, &bed_session_body("sgnav", 200)).await;
+        let mut robot = Robot::new([1.0, 1.0], 0.3);
+        drive_range(&client, &server, &id, &room, &mut robot, 0, 6).await;
+        // The snapshot after a frame is written once its reply is sent; the next frame
+        // waits for it, the last one is waited for here.
+        common::eventually("the snapshots are counted", || {
+            let server = &server;
+            async move {
+                common::metric(
+                    &server.get_text("/metrics").await,
+                    "sgnav_storage_snapshots_total",
+                ) == Some(expected)
+            }
+        })
+        .await;
+        server.stop().await.expect("stop");
+        let storage = sgnav::storage::Storage::open(
+            &sgnav::storage::StorageConfig {
+                url: store_url,
+                ..Default::default()
+            },
+            Default::default(),
+        )
+        .await
+        .expect("open store")
+        .expect("a store");
+        let latest = storage
+            .latest_snapshot(&id)
+            .await
+            .expect("read")
+            .map(|s| s.seq);
+        assert_eq!(
+            latest,
+            (expected > 0.0).then_some(5),
+            "{name}: the latest snapshot"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -98,9 +98,14 @@ pub(crate) struct Actor {
     pub pending: Option<Pending>,
     /// What to restore before the first command: a session restored from the store.
     pub restore: Option<replay::Restore>,
-    /// A snapshot of the navigator is stored after this many acknowledged frames (0:
-    /// never).
+    /// A snapshot of the navigator is stored after this many acknowledged frames (0: not
+    /// by count)...
     pub snapshot_every: u64,
+    /// ... or after a frame once this long has passed since the last one (`None`: not by
+    /// time).
+    pub snapshot_interval: Option<Duration>,
+    /// When the last snapshot was taken (the actor's start before the first).
+    pub last_snapshot: tokio::time::Instant,
     /// Frames acknowledged since the last snapshot.
     pub since_snapshot: u64,
     /// Set once the restored frames are replayed (true from the start for a new session).

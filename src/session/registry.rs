@@ -492,6 +492,9 @@ impl Registry {
             pending: None,
             restore,
             snapshot_every: self.cfg.storage.snapshot_every_frames,
+            snapshot_interval: (self.cfg.storage.snapshot_every_s > 0.0)
+                .then(|| Duration::from_secs_f64(self.cfg.storage.snapshot_every_s)),
+            last_snapshot: tokio::time::Instant::now(),
             since_snapshot: 0,
             ready: ready_tx,
             limits: self.limits,

@@ -61,8 +61,12 @@ pub struct StorageConfig {
     /// seconds: another node takes it over only once this has run out.
     pub lease_s: f64,
     /// A session's state is stored after every this many acknowledged frames, so a
-    /// restore replays at most this many (0: never; every frame is replayed).
+    /// restore replays at most this many (0: not by count).
     pub snapshot_every_frames: u64,
+    /// ... or once this many seconds have passed since its last snapshot, checked after
+    /// each acknowledged frame, so a slow robot's restore does not replay long (0: not by
+    /// time). Both 0: no snapshots; a restore replays every frame.
+    pub snapshot_every_s: f64,
 }
 
 impl Default for StorageConfig {
@@ -76,6 +80,7 @@ impl Default for StorageConfig {
             node_id: String::new(),
             lease_s: 5.0,
             snapshot_every_frames: 50,
+            snapshot_every_s: 60.0,
         }
     }
 }
@@ -101,6 +106,9 @@ impl StorageConfig {
         }
         if !self.retention_closed_s.is_finite() || self.retention_closed_s < 0.0 {
             return Err("storage.retention_closed_s must be 0 or more".into());
+        }
+        if !(self.snapshot_every_s.is_finite() && self.snapshot_every_s >= 0.0) {
+            return Err("storage.snapshot_every_s must be 0 or more".into());
         }
         if !(self.lease_s.is_finite() && self.lease_s > 0.0) {
             return Err("storage.lease_s must be a positive number".into());

@@ -57,12 +57,18 @@ impl Actor {
     }
 
     /// Stores the navigator's state once `snapshot_every` frames were acknowledged since
-    /// the last snapshot, after the reply is sent (the next frame waits for it). Only when
+    /// the last snapshot, or `snapshot_interval` has passed since it with a frame
+    /// acknowledged meanwhile, after the reply is sent (the next frame waits for it). Only when
     /// every decision the navigator has taken in is durable, so the snapshot is the state
     /// after the last stored frame. A failure is logged: the frames are stored, so a
     /// restore then replays more of them.
     pub(super) async fn maybe_snapshot(&mut self) {
-        if self.since_snapshot >= self.snapshot_every {
+        let by_count = self.snapshot_every > 0 && self.since_snapshot >= self.snapshot_every;
+        let by_time = self.since_snapshot > 0
+            && self
+                .snapshot_interval
+                .is_some_and(|every| self.last_snapshot.elapsed() >= every);
+        if by_count || by_time {
             self.snapshot().await;
         }
     }
@@ -70,7 +76,7 @@ impl Actor {
     /// Stores the navigator's last state as a session ends and stays in the store (closed,
     /// or left open by a shutdown) when frames came since the last snapshot: a restore
     /// after a shutdown, or reading a long closed session back, then replays none. Not
-    /// with `snapshot_every_frames = 0` (snapshots off).
+    /// with snapshots off.
     pub(super) async fn final_snapshot(&mut self) {
         if self.since_snapshot > 0 {
             self.snapshot().await;
@@ -81,7 +87,7 @@ impl Actor {
         let Some(storage) = self.storage.clone() else {
             return;
         };
-        if self.snapshot_every == 0
+        if (self.snapshot_every == 0 && self.snapshot_interval.is_none())
             || self.pending.is_some()
             || self.failed.is_some()
             || self.is_moved()
@@ -92,6 +98,7 @@ impl Actor {
             return;
         };
         self.since_snapshot = 0;
+        self.last_snapshot = tokio::time::Instant::now();
         let (id, epoch) = (self.id.clone(), self.epoch);
         let record = self
             .on_pool(move |nav| {
