@@ -441,7 +441,30 @@ async fn recovery(
     let restore_ms = t.elapsed().as_secs_f64() * 1e3;
     let status = resp.status();
     let after = server.metrics(client).await?;
-    server.stop().await?;
+    // Then closed, and read back after one more restart: its first graph read waits for
+    // the replay of its frames into the history.
+    let read_back = if snapshot_every > 0 {
+        client
+            .delete(format!("{}/v1/sessions/{id}", server.base))
+            .send()
+            .await?
+            .error_for_status()?;
+        server.stop().await?;
+        let server = start(db.url()).await?;
+        let t = Instant::now();
+        let read = client
+            .get(format!("{}/v1/sessions/{id}/graph", server.base))
+            .send()
+            .await?
+            .error_for_status();
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        server.stop().await?;
+        read?;
+        Some(ms)
+    } else {
+        server.stop().await?;
+        None
+    };
     let map_cells = Config::default().map.size_cells;
     let how = if counter(&after, "sgnav_restored_from_snapshots_total") > 0.0 {
         format!(
@@ -457,5 +480,10 @@ async fn recovery(
     println!(
         "recovery: {n} frames, {objects} objects, {map_cells}x{map_cells} map: first answer after restart {restore_ms:.0} ms, {how}, status {status}"
     );
+    if let Some(ms) = read_back {
+        println!(
+            "recovery: the same session closed, after another restart its first graph read took {ms:.0} ms (read back into the history)"
+        );
+    }
     Ok(())
 }
