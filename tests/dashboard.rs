@@ -311,11 +311,15 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     // LLM traffic for the fleet view's pool plots: a stub endpoint that answers every
     // prompt with a schema-valid reply, asked by the second session.
     let llm = llm_stub::start().await;
-    let llm_url = llm.base_url.clone();
-    let server = TestServer::start(move |cfg| {
-        cfg.llm.endpoints = vec![common::stub_endpoint(llm_url)];
-    })
-    .await;
+    // On a store, so that the closed session is read back after a restart (step 12b).
+    let (store_url, store_dir) = common::store::sqlite_url("dashboard");
+    let config = |llm_url: String, store_url: String| {
+        move |cfg: &mut sgnav::config::Config| {
+            cfg.llm.endpoints = vec![common::stub_endpoint(llm_url)];
+            cfg.storage.url = store_url;
+        }
+    };
+    let server = TestServer::start(config(llm.base_url.clone(), store_url.clone())).await;
     let client = reqwest::Client::new();
     let id = create_session(&client, &server, "bed", "fbe").await;
     let mut body = session_body("lamp", "sgnav");
@@ -407,6 +411,11 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
     assert_eq!(resp.status(), 204, "delete session");
     script.send("DELETED").await;
 
+    script.expect_line("RESTART").await;
+    server.stop().await.expect("clean stop before the restart");
+    let server = TestServer::start(config(llm.base_url.clone(), store_url)).await;
+    script.send(&format!("RESTARTED {}", server.base)).await;
+
     let status = script.wait().await;
     let log = script.log.text();
     println!("{log}");
@@ -426,10 +435,13 @@ async fn dashboard_follows_a_session_in_a_real_browser() {
         "graph-explained-1280x800.png",
         "session-closed-1280x800.png",
         "session-closed-400x800.png",
+        "session-closed-restarted-1280x800.png",
+        "session-closed-restarted-400x800.png",
     ] {
         assert!(shots.join(name).exists(), "screenshot {name}");
     }
     server.stop().await.expect("clean stop");
+    let _ = std::fs::remove_dir_all(&store_dir);
 }
 
 /// With keys configured: the page asks for a key, keeps it for the tab, opens the event

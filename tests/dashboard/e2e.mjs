@@ -6,6 +6,7 @@
 //   READY      -> (the test drives SESSION_ID to the end) LAST {summary, step, seq}
 //   FLEET      -> (the test drives BIG_SESSION_ID until) PLOTTED -> DRIVEN
 //   DELETE     -> (the test deletes SESSION_ID) DELETED
+//   RESTART    -> (the test restarts the server on its store) RESTARTED NEW_BASE_URL
 // then PASS. Exits non-zero with a message on the first failed check. BIG_SESSION_ID is
 // an sgnav session reasoning with the LLM (the test's server asks a stub endpoint), so the
 // fleet view has LLM traffic to plot and its real graph has explanations to mark; from
@@ -18,7 +19,8 @@ import { readFileSync, rmSync } from 'node:fs';
 import { join } from 'node:path';
 import { CheckFailed, accessibility, ask, bigGraph, check, closeInput, frameTimes, launch, loadChromium, log, nodeScreenPosition, waitFor } from './lib.mjs';
 
-const [base, sessionId, shotDir, bigId] = process.argv.slice(2);
+// `base` changes once, when the test restarts the server (step 12b).
+let [base, sessionId, shotDir, bigId] = process.argv.slice(2);
 if (!base || !sessionId || !shotDir || !bigId) {
   console.error('usage: node e2e.mjs BASE_URL SESSION_ID SCREENSHOT_DIR BIG_SESSION_ID');
   process.exit(2);
@@ -61,10 +63,10 @@ try {
     if (m.type() === 'error' || m.type() === 'warning') log(`console ${m.type()}: ${text} (at ${m.location().url}:${m.location().lineNumber}:${m.location().columnNumber})`);
     if (/Content Security Policy|Refused to/i.test(text)) pageErrors.push(`CSP: ${text}`);
   });
-  const origin = new URL(base).origin;
+  // The server's origin (it changes with `base` at the restart): nothing else is asked.
   page.on('request', (r) => {
     const u = r.url();
-    if (!u.startsWith(origin) && !u.startsWith('blob:') && !u.startsWith('data:')) pageErrors.push(`external request: ${u}`);
+    if (!u.startsWith(new URL(base).origin) && !u.startsWith('blob:') && !u.startsWith('data:')) pageErrors.push(`external request: ${u}`);
   });
   const fixture = bigGraph(bigId);
 
@@ -282,6 +284,17 @@ try {
   await waitFor(page, `its ${last.step} decisions`, (n) => Number(document.querySelector('#timeline').max) + 1 === n, last.step);
   await checkClosedTimeline('opened closed');
   await accessibility(page, 'a closed session');
+
+  // 12b. The server restarted on its store: the closed session is listed from the store,
+  // and its page and timeline are read back from its stored frames.
+  base = await ask('RESTART', 'RESTARTED', 120_000);
+  await page.goto(`${base}/#/`);
+  await waitFor(page, 'the closed session listed after a restart', (sel) => document.querySelector(`${sel} td[data-label="Outcome"]`)?.textContent === 'found' && /closed/.test(document.querySelector(`${sel} td[data-label="State"]`)?.textContent || ''), row);
+  await page.locator(`${row} a.session-link`).click();
+  await waitFor(page, 'the closed session page after a restart', () => !document.querySelector('#closed-banner').hidden && document.querySelector('#closed-reason').textContent === 'It was deleted.');
+  await waitFor(page, `its ${last.step} decisions after a restart`, (n) => Number(document.querySelector('#timeline').max) + 1 === n, last.step);
+  await checkClosedTimeline('after a restart');
+  await shots('session-closed-restarted');
 
   // 13. A build without the npm libraries (no npm on the build machine) serves
   // js/vendor-absent.js as libs.js: the page draws the graph and the plots itself.
