@@ -147,9 +147,9 @@ pub async fn authorize_frame(
         .map_err(|wait_s| ApiError::frame_rate(who, wait_s))
 }
 
-/// Restores session `id` if the store has it open (for a read, reads it back into the
-/// history if the store has it closed), then checks that `who` may do `access` on
-/// it: robots only on the sessions they created. An unknown id is 404 (after the role
+/// Restores session `id` if the store has it open, checks that `who` may do `access` on
+/// it (robots only on the sessions they created), and then, for a read, reads it back
+/// into the history if the store has it closed. An unknown id is 404 (after the role
 /// check for viewers and admins, after the owner lookup for robots).
 pub async fn authorize_session(
     registry: &Arc<Registry>,
@@ -160,14 +160,15 @@ pub async fn authorize_session(
     let retry_after_s = registry.config().session.retry_after_s;
     let reject = |e| ApiError::from_session(e, retry_after_s);
     registry.load(id).await.map_err(reject)?;
-    if access == Access::ReadSession {
-        registry.load_closed(id).await.map_err(reject)?;
-    }
     if who.role == Role::Robot {
         let owner = registry.owner_of(id).await.map_err(reject)?;
         who.check(access, owner.as_deref())?;
     } else {
         who.check(access, None)?;
+    }
+    // Only once allowed: reading a closed session back costs a replay of its frames.
+    if access == Access::ReadSession {
+        registry.load_closed(id).await.map_err(reject)?;
     }
     Ok(())
 }
