@@ -5,6 +5,7 @@
 //! graph and map come from the snapshots each actor publishes ([`super::reads`]), never
 //! through its mailbox.
 
+mod build;
 mod closed;
 mod decode;
 mod frames;
@@ -12,23 +13,18 @@ mod lookups;
 mod restore;
 mod seats;
 
-use super::actor::{
-    Actor, Command, Restore, SessionEvent, SessionInfo, SessionState, Stored, unix_now_s,
-};
+use super::actor::{Command, SessionEvent, SessionInfo, SessionState, Stored, unix_now_s};
 use super::error::SessionError;
 use super::history::{GraphLookupError, HistoryStore, MapSnapshot, MemoryHistory};
-use super::reads::{PublishedMap, Reads};
+use super::reads::Reads;
 use super::spec::{CreateSessionRequest, SessionSpec, SpecError};
-use super::tape::TapeReasoner;
 use crate::compute::ComputePool;
 use crate::config::Config;
 use crate::llm::LlmPool;
-use crate::llm::LlmReasoner;
 use crate::metrics::{Metrics, OutcomeLabels};
 use crate::storage::{SessionRecord, Storage};
 use dashmap::DashMap;
 use seats::{Seat, SeatLimits, Seats};
-use sgnav_core::navigation::Navigator;
 use sgnav_core::perception::{Limits, PerceptionError};
 use sgnav_core::reasoning::{EmbeddedReasoner, Reasoner};
 use std::sync::Arc;
@@ -152,39 +148,13 @@ pub enum CreateError {
     Internal(String),
 }
 
+use build::{Answers, Built, Seed};
+
 /// What a live session starts with besides its spec.
 struct Started<'a> {
     seed: Seed<'a>,
     /// Its place among the live sessions, given back when the actor ends.
     seat: Seat,
-}
-
-/// What any session's actor is built with besides its spec.
-struct Seed<'a> {
-    created_at_s: f64,
-    owner: Option<&'a str>,
-    llm_question_budget: Option<u64>,
-    /// The ownership epoch this node holds it at (1 for a new session).
-    epoch: i64,
-}
-
-/// Where a built actor's reasoner gets its answers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Answers {
-    /// A live session: an `llm` session asks the shared LLM pool.
-    Live,
-    /// A closed session read back from the store: an `llm` session's answers come only
-    /// from its frames' tapes (a call missing from them is answered by the embedded
-    /// reasoner), so reading it back never asks the LLM and needs none configured.
-    Taped,
-}
-
-/// An actor, and the handle that routes to it, not yet started.
-struct Built {
-    actor: Actor,
-    handle: SessionHandle,
-    rx: mpsc::Receiver<Command>,
-    info: SessionInfo,
 }
 
 pub struct Registry {
@@ -367,162 +337,6 @@ impl Registry {
         self.metrics.sessions_created.inc();
         tracing::info!(session_id = %info.session_id, goal = %info.goal, "session created");
         Ok(info)
-    }
-
-    /// Builds the actor of a session (new, restored with the frames to replay, or closed
-    /// and read back from the store) and the handle that routes to it; its history log
-    /// is opened. Nothing runs yet.
-    fn build(
-        &self,
-        id: Arc<str>,
-        spec: Arc<SessionSpec>,
-        seed: Seed<'_>,
-        restore: Option<Stored>,
-        answers: Answers,
-    ) -> Result<Built, CreateError> {
-        let Seed {
-            created_at_s,
-            owner,
-            llm_question_budget,
-            epoch,
-        } = seed;
-        let params = spec.nav_params(&self.cfg);
-        let info = SessionInfo {
-            session_id: id.to_string(),
-            goal: spec.goal.clone(),
-            goal_label: spec.goal_label.clone(),
-            camera: spec.camera,
-            agent: spec.agent,
-            options: spec.wire_options(),
-            state: SessionState::Active,
-            step: 0,
-            frames: 0,
-            mode: sgnav_client::wire::Mode::LookAround,
-            last_seq: None,
-            created_at_s,
-            last_decision_at_s: None,
-            error: None,
-            reasoning: Default::default(),
-            outcome: Default::default(),
-            close_reason: None,
-            closed_at_s: None,
-            owner: owner.map(str::to_string),
-        };
-        let (tx, rx) = mpsc::channel(self.cfg.session.mailbox_capacity);
-        let (info_tx, info_rx) = watch::channel(info.clone());
-        let (ready_tx, ready_rx) = watch::channel(restore.is_none());
-        let (events, _) = broadcast::channel(64);
-        let cancel = CancellationToken::new();
-        let moved = Arc::new(AtomicBool::new(false));
-        let llm = match (spec.options.reasoner, &self.llm) {
-            (sgnav_core::navigation::Reasoner::Llm, _) if answers == Answers::Taped => None,
-            (sgnav_core::navigation::Reasoner::Llm, Some(pool)) => {
-                Some(Arc::new(LlmReasoner::new(
-                    pool.clone(),
-                    &id,
-                    self.embedded.clone(),
-                    spec.options.sync_llm,
-                    llm_question_budget,
-                )))
-            }
-            (sgnav_core::navigation::Reasoner::Llm, None) => {
-                return Err(CreateError::Internal(
-                    "reasoner llm without an LLM pool".to_string(),
-                ));
-            }
-            _ => None,
-        };
-        let tape = match (&llm, spec.options.reasoner) {
-            (Some(r), _) => {
-                let live: Arc<dyn Reasoner> = r.clone();
-                Some(Arc::new(TapeReasoner::new(live)))
-            }
-            (None, sgnav_core::navigation::Reasoner::Llm) => {
-                let embedded: Arc<dyn Reasoner> = Arc::new(self.embedded.clone());
-                Some(Arc::new(TapeReasoner::with_provenance(
-                    embedded,
-                    sgnav_core::graph::Provenance::Llm,
-                )))
-            }
-            (None, _) => None,
-        };
-        let reasoner: Arc<dyn Reasoner> = match &tape {
-            Some(t) => t.clone(),
-            None => self.reasoner.clone(),
-        };
-        let restore = restore.map(|stored| Restore {
-            stored,
-            params: params.clone(),
-            reasoner: reasoner.clone(),
-            reading: answers == Answers::Taped,
-        });
-        let nav = Navigator::new(params, reasoner)
-            .map_err(|e| CreateError::Internal(format!("cannot start the navigator: {e}")))?;
-        // What readers see until the actor publishes: the navigator as it starts. The
-        // actor starts with this graph as its built one, at its version.
-        let initial_graph = Arc::new(crate::contract::graph(nav.graph(&id)));
-        let initial_version = nav.graph_version();
-        let (reads_tx, reads_rx) = watch::channel(Reads {
-            graph: initial_graph.clone(),
-            map: Arc::new(PublishedMap::new(nav.map_sketch())),
-            failed: None,
-        });
-        let actor = Actor {
-            id: id.clone(),
-            spec: spec.clone(),
-            nav: Arc::new(std::sync::Mutex::new(nav)),
-            compute: self.compute.clone(),
-            llm,
-            tape,
-            sync_timeout: Duration::from_millis(self.cfg.llm.sync_timeout_ms),
-            decision_deadline: Duration::from_millis(self.cfg.llm.decision_deadline_ms),
-            metrics: self.metrics.clone(),
-            info: info_tx,
-            events: events.clone(),
-            idle_timeout: Duration::from_secs_f64(self.cfg.session.idle_timeout_s),
-            #[cfg(feature = "fault-injection")]
-            fault_injection: self.cfg.session.fault_injection,
-            last: None,
-            failed: None,
-            graph_version: initial_version,
-            graph: Some((initial_version, initial_graph)),
-            reads: reads_tx,
-            history: self.history.clone(),
-            storage: self.storage.clone(),
-            pending: None,
-            restore,
-            snapshot_every: self.cfg.storage.snapshot_every_frames,
-            snapshot_interval: (self.cfg.storage.snapshot_every_s > 0.0)
-                .then(|| Duration::from_secs_f64(self.cfg.storage.snapshot_every_s)),
-            last_snapshot: tokio::time::Instant::now(),
-            since_snapshot: 0,
-            ready: ready_tx,
-            limits: self.limits,
-            epoch,
-            moved: moved.clone(),
-        };
-        self.history.open(&id);
-        let handle = SessionHandle {
-            id: id.clone(),
-            spec,
-            tx,
-            info: info_rx,
-            reads: reads_rx,
-            events,
-            cancel: cancel.clone(),
-            ready: ready_rx,
-            admitted: Arc::new(tokio::sync::Semaphore::new(
-                self.cfg.session.mailbox_capacity + 1,
-            )),
-            epoch,
-            moved,
-        };
-        Ok(Built {
-            actor,
-            handle,
-            rx,
-            info,
-        })
     }
 
     /// Starts the actor of a live session (new, or restored with the frames to replay).
