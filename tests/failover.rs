@@ -20,8 +20,8 @@
 mod common;
 
 use common::store::{
-    Streamer, comparable, create_sessions, drive_through_faults, free_port, post_at, postgres_url,
-    session_id, spawn_node, wait_ready,
+    Streamer, comparable, create_sessions, drive_through_faults, free_port, open_store, post_at,
+    postgres_url, session_id, spawn_node, wait_ready,
 };
 use common::world::{Robot, Room};
 use common::{TestServer, bed_session_body, camera, frame_json, metric};
@@ -131,21 +131,6 @@ fn start_nodes(url: &str, env: &[(&str, &str)]) -> Vec<Node> {
         .collect()
 }
 
-/// The store, as no node.
-async fn observer(url: &str) -> sgnav::storage::Storage {
-    sgnav::storage::Storage::open(
-        &sgnav::storage::StorageConfig {
-            url: url.to_string(),
-            node_id: "observer".to_string(),
-            ..Default::default()
-        },
-        Default::default(),
-    )
-    .await
-    .expect("open store")
-    .expect("a store")
-}
-
 /// Which node owns each session now, from the store.
 async fn owners(store: &sgnav::storage::Storage, ids: &[String]) -> Vec<Option<String>> {
     let mut out = Vec::new();
@@ -228,7 +213,7 @@ async fn a_killed_and_a_paused_node_lose_no_frame_and_never_share_a_session() {
     let (mut haproxy, proxy) = start_proxy(haproxy, &nodes);
     wait_ready(&client, &proxy).await;
 
-    let store = observer(&url).await;
+    let store = open_store(&url).await;
 
     // Any node creates sessions (the proxy spreads creations); each then lives on the
     // node its id hashes to.
@@ -509,7 +494,7 @@ async fn grpc_through_the_proxy_reaches_the_node_its_http_requests_reach() {
 
     // The metadata is what routes a call: a frame whose metadata names another node's
     // session reaches that node, which does not hold this session.
-    let store = observer(&url).await;
+    let store = open_store(&url).await;
     let ids: Vec<String> = sessions.iter().map(|(id, _)| id.clone()).collect();
     let owned = owners(&store, &ids).await;
     assert!(

@@ -11,8 +11,8 @@
 mod common;
 
 use common::store::{
-    Streamer, comparable, create_sessions, drive_range, drive_through_faults, free_port, post,
-    postgres_url, reference_run, session_id, spawn_node, sqlite_url, wait_ready,
+    Streamer, comparable, create_sessions, drive_range, drive_through_faults, free_port,
+    open_store, post, postgres_url, reference_run, session_id, spawn_node, sqlite_url, wait_ready,
 };
 use common::world::{Robot, Room};
 use common::{TestServer, bed_session_body, camera, frame_json};
@@ -410,16 +410,7 @@ async fn crash_case(url: String) {
     );
 
     // Every acknowledged seq is in the store, with the decision that was sent.
-    let storage = sgnav::storage::Storage::open(
-        &sgnav::storage::StorageConfig {
-            url: url.clone(),
-            ..Default::default()
-        },
-        Default::default(),
-    )
-    .await
-    .expect("open store")
-    .expect("store configured");
+    let storage = open_store(&url).await;
     for (i, id) in ids.iter().enumerate() {
         let frames = storage.all_frames(id).await.expect("frames");
         let seqs: Vec<u64> = frames.iter().map(|f| f.seq).collect();
@@ -515,16 +506,7 @@ async fn ownership_survives_a_restart() {
         .to_string();
     first.stop().await.expect("stop first");
 
-    let storage = sgnav::storage::Storage::open(
-        &sgnav::storage::StorageConfig {
-            url: url.clone(),
-            ..Default::default()
-        },
-        Default::default(),
-    )
-    .await
-    .expect("open store")
-    .expect("a store");
+    let storage = open_store(&url).await;
     let row = storage.session(&id).await.expect("read").expect("row");
     assert_eq!(row.owner.as_deref(), Some("r1"));
     assert_eq!(row.llm_question_budget, Some(7));
@@ -619,16 +601,7 @@ async fn snapshots_are_taken_by_time_as_well_as_by_count() {
         })
         .await;
         server.stop().await.expect("stop");
-        let storage = sgnav::storage::Storage::open(
-            &sgnav::storage::StorageConfig {
-                url: store_url,
-                ..Default::default()
-            },
-            Default::default(),
-        )
-        .await
-        .expect("open store")
-        .expect("a store");
+        let storage = open_store(&store_url).await;
         let latest = storage
             .latest_snapshot(&id)
             .await

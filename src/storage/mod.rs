@@ -515,11 +515,7 @@ impl Storage {
         .fetch_all(&self.inner.pool)
         .await?;
         rows.iter()
-            .map(|r| {
-                let text: String = r.try_get("final_info")?;
-                serde_json::from_str::<SessionInfo>(&text)
-                    .map_err(|e| StorageError::Corrupt(format!("final session info: {e}")))
-            })
+            .map(|r| records::final_info_of(&r.try_get::<String, _>("final_info")?))
             .collect()
     }
 

@@ -237,14 +237,15 @@ fn to_u64(v: i64, what: &str) -> Result<u64, StorageError> {
     u64::try_from(v).map_err(|_| StorageError::Corrupt(format!("negative {what}: {v}")))
 }
 
+/// A closed session's final state, as the `final_info` column keeps it (JSON).
+pub(super) fn final_info_of(text: &str) -> Result<SessionInfo, StorageError> {
+    serde_json::from_str(text)
+        .map_err(|e| StorageError::Corrupt(format!("final session info: {e}")))
+}
+
 pub(super) fn session_from_row(r: &AnyRow) -> Result<StoredSession, StorageError> {
     let final_info: Option<String> = r.try_get("final_info")?;
-    let final_info = final_info
-        .map(|text| {
-            serde_json::from_str::<SessionInfo>(&text)
-                .map_err(|e| StorageError::Corrupt(format!("final session info: {e}")))
-        })
-        .transpose()?;
+    let final_info = final_info.as_deref().map(final_info_of).transpose()?;
     Ok(StoredSession {
         id: r.try_get("id")?,
         request_json: r.try_get("request")?,

@@ -18,6 +18,21 @@ pub fn sqlite_url(name: &str) -> (String, PathBuf) {
     (format!("sqlite://{}", path.display()), dir)
 }
 
+/// The store at `url` as this test sees it, outside any server (node id "observer").
+pub async fn open_store(url: &str) -> sgnav::storage::Storage {
+    sgnav::storage::Storage::open(
+        &sgnav::storage::StorageConfig {
+            url: url.to_string(),
+            node_id: "observer".to_string(),
+            ..Default::default()
+        },
+        Default::default(),
+    )
+    .await
+    .expect("open store")
+    .expect("a store")
+}
+
 /// Opens a session with `body` and returns its id.
 pub async fn session_id(client: &reqwest::Client, server: &TestServer, body: &Value) -> String {
     open_session(client, server, body).await["session_id"]

@@ -10,7 +10,7 @@
 
 use super::{Answers, Built, Registry, Seed, SessionError};
 use crate::session::actor::Stored;
-use crate::session::spec::{CreateSessionRequest, SessionSpec};
+use crate::session::spec::SessionSpec;
 use crate::storage::{Storage, StorageError};
 use std::sync::Arc;
 
@@ -51,14 +51,8 @@ impl Registry {
         if self.history.closed_info(id).is_some() {
             return Ok(());
         }
-        let req: CreateSessionRequest = serde_json::from_str(&stored.request_json)
-            .map_err(|e| SessionError::Storage(format!("stored request of {id}: {e}")))?;
         // Its reasoner is never asked (`Answers::Taped`): no LLM endpoint is needed.
-        let spec = SessionSpec::resolve_for_replay(&req, &self.cfg).map_err(|e| {
-            SessionError::Storage(format!(
-                "stored session {id} is not valid under this configuration: {e}"
-            ))
-        })?;
+        let spec = self.stored_spec(id, &stored.request_json, SessionSpec::resolve_for_replay)?;
         let frames = storage.frame_count(id).await.map_err(storage_err)?;
         let kept = if frames <= self.cfg.history.decisions as u64 {
             Stored {

@@ -3,7 +3,7 @@
 
 use super::{Registry, SeatLimits, Seed, SessionError, SessionHandle, Started};
 use crate::session::bag::{self, BagFrame, BagHeader};
-use crate::session::spec::{CreateSessionRequest, SessionSpec};
+use crate::session::spec::{CreateSessionRequest, SessionSpec, SpecError};
 use crate::storage::{Acquired, StorageError};
 use futures::Stream;
 
@@ -46,15 +46,7 @@ impl Registry {
                     if stored.closed_at_s.is_some() {
                         return Ok(());
                     }
-                    let req: CreateSessionRequest = serde_json::from_str(&stored.request_json)
-                        .map_err(|e| {
-                            SessionError::Storage(format!("stored request of {id}: {e}"))
-                        })?;
-                    let spec = SessionSpec::resolve(&req, &self.cfg).map_err(|e| {
-                        SessionError::Storage(format!(
-                            "stored session {id} is not valid under this configuration: {e}"
-                        ))
-                    })?;
+                    let spec = self.stored_spec(id, &stored.request_json, SessionSpec::resolve)?;
                     let epoch = match storage
                         .acquire(id, crate::session::unix_now_s())
                         .await
@@ -141,6 +133,26 @@ impl Registry {
                     yield bag::line(&BagFrame::new(f)?)?;
                 }
             }
+        })
+    }
+
+    /// A stored session's spec: its creation request, resolved by `resolve` under this
+    /// configuration (what was valid when it was created may not be now).
+    pub(super) fn stored_spec(
+        &self,
+        id: &str,
+        request_json: &str,
+        resolve: impl FnOnce(
+            &CreateSessionRequest,
+            &crate::config::Config,
+        ) -> Result<SessionSpec, SpecError>,
+    ) -> Result<SessionSpec, SessionError> {
+        let req: CreateSessionRequest = serde_json::from_str(request_json)
+            .map_err(|e| SessionError::Storage(format!("stored request of {id}: {e}")))?;
+        resolve(&req, &self.cfg).map_err(|e| {
+            SessionError::Storage(format!(
+                "stored session {id} is not valid under this configuration: {e}"
+            ))
         })
     }
 
