@@ -71,6 +71,8 @@ pub struct BenchArgs {
     pub llm_skip_relations: bool,
     #[command(flatten)]
     pub isolation: crate::bench_isolation::IsolationArgs,
+    #[command(flatten)]
+    pub capacity: crate::bench_capacity::CapacityArgs,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -203,6 +205,16 @@ fn raw(seq: u64, f: &SyntheticFrame, dets: &[RawDetection]) -> RawFrame {
     }
 }
 
+/// The synthetic frames as gRPC `Frame` messages with [`detections`] (seq 0: the sender
+/// sets it).
+pub(crate) fn pb_frames(frames: &[SyntheticFrame]) -> anyhow::Result<Vec<sgnav_client::pb::Frame>> {
+    let dets = detections(WIDTH, HEIGHT);
+    frames
+        .iter()
+        .map(|f| crate::contract::raw_frame_to_pb(&raw(0, f, &dets)).map_err(anyhow::Error::from))
+        .collect()
+}
+
 pub(crate) fn bench_request() -> CreateSessionRequest {
     CreateSessionRequest {
         goal: "chair".to_string(),
@@ -297,21 +309,28 @@ fn stage_bench(args: &BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()> 
     Ok(())
 }
 
+/// `frames` timed updates of the bench scene; their summary and the detections per frame.
+fn timed_updates(scene: &mut sgnav_core::scenes::BenchScene, frames: usize) -> (Summary, usize) {
+    let mut ms = Vec::new();
+    let mut detections = 0;
+    for i in 0..frames {
+        let r = scene.step(1000 + i as u64);
+        detections = r.detections;
+        ms.push(r.duration.as_secs_f64() * 1e3);
+    }
+    (summarize(ms), detections)
+}
+
 /// Scene-graph update for a frame with 10 detections on a graph of 200 objects, and the
 /// reasoner traffic per confirmed object.
 fn graph_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut scene = sgnav_core::scenes::bench_scene(200, 10).map_err(|e| anyhow::anyhow!("{e}"))?;
     let seeded = scene.graph.stats();
-    let mut ms = Vec::new();
-    let mut detections = 0;
-    for i in 0..args.frames {
-        let r = scene.step(1000 + i as u64);
-        detections = r.detections;
-        ms.push(r.duration.as_secs_f64() * 1e3);
-    }
+    let (summary, detections) = timed_updates(&mut scene, args.frames);
+    let median = summary.median;
     row(
         &format!("graph update ({detections} detections, 200 objects)"),
-        summarize(ms),
+        summary,
     );
     let stats = scene.graph.stats();
     println!(
@@ -324,6 +343,29 @@ fn graph_bench(args: &BenchArgs) -> anyhow::Result<()> {
         args.frames,
         stats.relation_requests - seeded.relation_requests
     );
+    graph_scaling(args, median)
+}
+
+/// The same update on graphs of 500 and 1,000 objects (the apartment grows with them), so
+/// the growth of its cost with the object count is read off one run: linear growth is x2.5
+/// and x5 the 200-object median.
+fn graph_scaling(args: &BenchArgs, median_200_ms: f64) -> anyhow::Result<()> {
+    for objects in [500usize, 1000] {
+        let mut scene =
+            sgnav_core::scenes::bench_scene(objects, 10).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (s, detections) = timed_updates(&mut scene, args.frames);
+        let in_graph = scene.graph.stats().objects;
+        row(
+            &format!("graph update ({detections} detections, {in_graph} objects)"),
+            s,
+        );
+        println!(
+            "  x{:.2} the 200-object median for x{:.1} the objects (linear: x{:.1})",
+            s.median / median_200_ms,
+            objects as f64 / 200.0,
+            objects as f64 / 200.0
+        );
+    }
     Ok(())
 }
 
@@ -565,6 +607,9 @@ pub async fn run(args: BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()>
             skip_relations: args.llm_skip_relations,
         })
         .await;
+    }
+    if !args.capacity.sessions.is_empty() {
+        return crate::bench_capacity::run(&args.capacity).await;
     }
     if args.isolation.isolation_only {
         return crate::bench_isolation::run(&args.isolation).await;

@@ -37,6 +37,10 @@ pub struct IsolationArgs {
     /// The server's `compute.threads` in the isolation run (0: its default).
     #[arg(long, default_value_t = 0)]
     pub isolation_compute_threads: usize,
+    /// Also run the whole measurement with `compute.background = false` (the heavy-session
+    /// lane off), after the run with it on, for a side-by-side ratio.
+    #[arg(long)]
+    pub isolation_compare_lane: bool,
 }
 
 /// Which phase a sample belongs to.
@@ -89,12 +93,25 @@ fn line(name: &str, s: Summary, max_ms: f64) {
 }
 
 pub async fn run(args: &IsolationArgs) -> anyhow::Result<()> {
+    let with_lane = run_once(args, true).await?;
+    if args.isolation_compare_lane {
+        let without = run_once(args, false).await?;
+        println!(
+            "heavy-session lane on / off: p99 ratio {with_lane:.2} / {without:.2} (target <= 2)"
+        );
+    }
+    Ok(())
+}
+
+/// One measurement with `compute.background = lane`; returns the p99 ratio.
+async fn run_once(args: &IsolationArgs, lane: bool) -> anyhow::Result<f64> {
     let defaults = Config::default();
     let server = Running::with(|cfg| {
         // The navigator's isolation, not the store's (measured on its own in the storage
         // run).
         cfg.storage.url = "none".to_string();
         cfg.compute.threads = args.isolation_compute_threads;
+        cfg.compute.background = lane;
     })
     .await?;
     let base = server.base.clone();
@@ -120,11 +137,12 @@ pub async fn run(args: &IsolationArgs) -> anyhow::Result<()> {
     };
     let depth = defaults.session.mailbox_capacity + 1;
     println!(
-        "== isolation: {} sessions at {} Hz ({WIDTH}x{HEIGHT} png16, 10 detections, policy sgnav), {:.0} s alone, then {:.0} s with one more session flooding ({depth} frames in flight over HTTP/2); {threads} compute threads; /healthz probed every 20 ms",
+        "== isolation: {} sessions at {} Hz ({WIDTH}x{HEIGHT} png16, 10 detections, policy sgnav), {:.0} s alone, then {:.0} s with one more session flooding ({depth} frames in flight over HTTP/2); {threads} compute threads, heavy-session lane {}; /healthz probed every 20 ms",
         ids.len(),
         args.isolation_hz,
         args.isolation_seconds,
-        args.isolation_seconds
+        args.isolation_seconds,
+        if lane { "on" } else { "off" }
     );
     let phase = Arc::new(AtomicU8::new(WARMUP));
     let period = Duration::from_secs_f64(1.0 / args.isolation_hz);
@@ -214,9 +232,9 @@ pub async fn run(args: &IsolationArgs) -> anyhow::Result<()> {
     let flooded = summarize(robot.flood_ms.clone());
     line("well-behaved, alone", alone, worst(&robot.alone_ms));
     line("well-behaved, under flood", flooded, worst(&robot.flood_ms));
+    let ratio = flooded.p99 / alone.p99;
     println!(
-        "p99 under flood / p99 alone: {:.2} (target <= 2); well-behaved errors {}",
-        flooded.p99 / alone.p99,
+        "p99 under flood / p99 alone: {ratio:.2} (target <= 2); well-behaved errors {}",
         robot.errors
     );
     println!(
@@ -242,7 +260,8 @@ pub async fn run(args: &IsolationArgs) -> anyhow::Result<()> {
         worst(&health.alone_ms).max(worst(&health.flood_ms)),
         health.errors
     );
-    server.stop().await
+    server.stop().await?;
+    Ok(ratio)
 }
 
 /// One session sending as fast as it is answered: `depth` frames in flight, in order, on

@@ -11,6 +11,14 @@
 //! session has at most `session.mailbox_capacity + 1` frames admitted and its actor one
 //! navigator step in flight, so the jobs waiting are bounded by the live sessions.
 //!
+//! Holding one thread is still holding one of the machine's cores, which on a small machine
+//! is half of what everyone else has. So the pool has two lanes (`compute/queues.rs`): a
+//! session whose recent compute use is far above its fair share is served by background
+//! threads, one per foreground thread, that run at OS nice [`BACKGROUND_NICE`]. They take
+//! whatever CPU the foreground leaves (no session is ever refused or paused for it), and
+//! when they compete with the foreground for a core the kernel gives them about a tenth of
+//! it. `compute.background = false` turns the lane off.
+//!
 //! Written here rather than taken from rayon or `tokio::task::spawn_blocking`: neither
 //! schedules by key (rayon's queues are per worker, spawn_blocking's pool grows to 512
 //! threads in FIFO order), and fairness between sessions is the point.
@@ -20,11 +28,19 @@ use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
 use prometheus_client::registry::Registry;
 use std::any::Any;
-use std::collections::{HashMap, VecDeque};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::time::Instant;
 use tokio::sync::oneshot;
+
+mod queues;
+
+use queues::{Lane, Queues};
+
+/// OS nice value of the background threads: CFS gives a nice-10 thread about a tenth of
+/// the CPU time of a nice-0 thread it competes with, so a heavy session takes mostly what
+/// the others leave.
+pub const BACKGROUND_NICE: i32 = 10;
 
 /// Why a job gave no value.
 #[derive(Debug, thiserror::Error)]
@@ -41,9 +57,11 @@ pub enum ComputeError {
 #[derive(Clone)]
 pub struct ComputeStats {
     threads: Gauge,
+    background_threads: Gauge,
     queued: Gauge,
     running: Gauge,
     jobs: Counter,
+    background_jobs: Counter,
     wait_seconds: Histogram,
 }
 
@@ -51,9 +69,11 @@ impl Default for ComputeStats {
     fn default() -> Self {
         Self {
             threads: Gauge::default(),
+            background_threads: Gauge::default(),
             queued: Gauge::default(),
             running: Gauge::default(),
             jobs: Counter::default(),
+            background_jobs: Counter::default(),
             // 10 µs .. ~0.3 s: a queued job waits for at most a few others.
             wait_seconds: Histogram::new(exponential_buckets(1e-5, 2.0, 16)),
         }
@@ -66,6 +86,11 @@ impl ComputeStats {
             "compute_threads",
             "Threads of the compute pool that runs per-frame work",
             self.threads.clone(),
+        );
+        registry.register(
+            "compute_background_threads",
+            "Compute threads running at lowered OS priority for sessions far above their share",
+            self.background_threads.clone(),
         );
         registry.register(
             "compute_queued_jobs",
@@ -83,6 +108,11 @@ impl ComputeStats {
             self.jobs.clone(),
         );
         registry.register(
+            "compute_background_jobs",
+            "Per-frame jobs run on a background compute thread",
+            self.background_jobs.clone(),
+        );
+        registry.register(
             "compute_queue_wait_seconds",
             "Time a per-frame job waited for a compute thread",
             self.wait_seconds.clone(),
@@ -97,64 +127,24 @@ struct Queued {
     queued_at: Instant,
 }
 
-/// One key's jobs, and whether one of them is running.
-#[derive(Default)]
-struct KeyQueue {
-    waiting: VecDeque<Queued>,
-    running: bool,
-}
-
-#[derive(Default)]
-struct Queues {
-    /// Keys with a job waiting and none running, in the order they are served.
-    turn: VecDeque<Arc<str>>,
-    keys: HashMap<Arc<str>, KeyQueue>,
-    stopping: bool,
-}
-
-impl Queues {
-    fn push(&mut self, key: Arc<str>, job: Queued) {
-        let queue = self.keys.entry(key.clone()).or_default();
-        queue.waiting.push_back(job);
-        if queue.waiting.len() == 1 && !queue.running {
-            self.turn.push_back(key);
-        }
-    }
-
-    /// The next key's oldest job; the key is running until [`Self::finished`].
-    fn next(&mut self) -> Option<(Arc<str>, Queued)> {
-        let key = self.turn.pop_front()?;
-        let queue = self.keys.get_mut(&key)?;
-        let job = queue.waiting.pop_front()?;
-        queue.running = true;
-        Some((key, job))
-    }
-
-    /// `key`'s job ended: its next job, if any, takes a place at the back of the turn.
-    fn finished(&mut self, key: Arc<str>) {
-        let Some(queue) = self.keys.get_mut(&key) else {
-            return;
-        };
-        queue.running = false;
-        if queue.waiting.is_empty() {
-            self.keys.remove(&key);
-        } else {
-            self.turn.push_back(key);
-        }
-    }
-}
-
 struct Shared {
-    queues: Mutex<Queues>,
-    ready: Condvar,
+    queues: Mutex<Queues<Queued>>,
+    /// One per lane: wakes that lane's threads.
+    ready: [Condvar; 2],
     stats: ComputeStats,
 }
 
 impl Shared {
     /// A job that panicked holds no lock here (jobs run outside it), so a poisoned lock
     /// cannot leave the queues half-updated; recovering it keeps the pool serving.
-    fn lock(&self) -> MutexGuard<'_, Queues> {
+    fn lock(&self) -> MutexGuard<'_, Queues<Queued>> {
         self.queues.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn wake(&self, lane: Option<Lane>) {
+        if let Some(cv) = lane.and_then(|l| self.ready.get(l as usize)) {
+            cv.notify_one();
+        }
     }
 }
 
@@ -173,21 +163,25 @@ struct StopOnDrop(Arc<Shared>);
 impl Drop for StopOnDrop {
     fn drop(&mut self) {
         self.0.lock().stopping = true;
-        self.0.ready.notify_all();
+        for cv in &self.0.ready {
+            cv.notify_all();
+        }
     }
 }
 
 impl ComputePool {
-    /// Starts `threads` workers (0: one per available CPU core), named `sgnav-compute-N`.
-    pub fn start(threads: usize, stats: ComputeStats) -> std::io::Result<Self> {
+    /// Starts `threads` foreground workers (0: one per available CPU core), named
+    /// `sgnav-compute-N`, and with `background` as many background workers
+    /// (`sgnav-compute-bg-N`) at nice [`BACKGROUND_NICE`].
+    pub fn start(threads: usize, background: bool, stats: ComputeStats) -> std::io::Result<Self> {
         let threads = if threads == 0 {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         } else {
             threads
         };
         let shared = Arc::new(Shared {
-            queues: Mutex::new(Queues::default()),
-            ready: Condvar::new(),
+            queues: Mutex::new(Queues::new(threads, background)),
+            ready: [Condvar::new(), Condvar::new()],
             stats,
         });
         shared.stats.threads.set(threads as i64);
@@ -195,11 +189,24 @@ impl ComputePool {
             _stop: Arc::new(StopOnDrop(shared.clone())),
             shared,
         };
-        for n in 0..threads {
+        let lanes = std::iter::repeat_n(Lane::Foreground, threads)
+            .enumerate()
+            .chain(
+                std::iter::repeat_n(Lane::Background, if background { threads } else { 0 })
+                    .enumerate(),
+            );
+        for (n, lane) in lanes {
             let shared = pool.shared.clone();
-            std::thread::Builder::new()
-                .name(format!("sgnav-compute-{n}"))
-                .spawn(move || work(&shared))?;
+            let name = match lane {
+                Lane::Foreground => format!("sgnav-compute-{n}"),
+                Lane::Background => format!("sgnav-compute-bg-{n}"),
+            };
+            std::thread::Builder::new().name(name).spawn(move || {
+                if lane == Lane::Background {
+                    lower_priority(&shared.stats);
+                }
+                work(&shared, lane)
+            })?;
         }
         Ok(pool)
     }
@@ -227,33 +234,67 @@ impl ComputePool {
         }
     }
 
+    /// Counts `run_s` seconds of work against `key` now, as if a job of that length had
+    /// just ended (tests set up a heavy session this way).
+    #[cfg(test)]
+    fn charge(&self, key: &Arc<str>, run_s: f64) {
+        self.shared.lock().charge(key, run_s, Instant::now());
+    }
+
     fn submit(&self, key: Arc<str>, job: Job) {
-        self.shared.lock().push(
+        let now = Instant::now();
+        let lane = self.shared.lock().push(
             key,
             Queued {
                 job,
-                queued_at: Instant::now(),
+                queued_at: now,
             },
+            now,
         );
         self.shared.stats.queued.inc();
-        self.shared.ready.notify_one();
+        self.shared.wake(lane);
     }
 }
 
-/// One worker: takes the next job in turn, runs it outside the lock, until the pool
-/// stops and nothing is queued.
-fn work(shared: &Shared) {
+/// Lowers the calling thread's OS priority to [`BACKGROUND_NICE`]. On Linux nice values
+/// are per thread, so this leaves the other threads of the process as they are. Where it
+/// fails, the lane still keeps heavy sessions off the foreground threads, without the
+/// priority.
+fn lower_priority(stats: &ComputeStats) {
+    #[cfg(target_os = "linux")]
+    {
+        match rustix::process::setpriority_process(Some(rustix::thread::gettid()), BACKGROUND_NICE)
+        {
+            Ok(()) => {
+                stats.background_threads.inc();
+            }
+            Err(e) => tracing::warn!(error = %e, "background compute thread keeps normal priority"),
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = stats;
+        tracing::warn!("background compute threads keep normal priority on this OS");
+    }
+}
+
+/// One worker of `lane`: takes the lane's next job in turn, runs it outside the lock,
+/// until the pool stops and nothing is queued.
+fn work(shared: &Shared, lane: Lane) {
+    let Some(ready) = shared.ready.get(lane as usize) else {
+        return;
+    };
     loop {
         let next = {
             let mut q = shared.lock();
             loop {
-                if let Some(job) = q.next() {
+                if let Some(job) = q.next(lane) {
                     break Some(job);
                 }
                 if q.stopping {
                     break None;
                 }
-                q = shared.ready.wait(q).unwrap_or_else(PoisonError::into_inner);
+                q = ready.wait(q).unwrap_or_else(PoisonError::into_inner);
             }
         };
         let Some((key, Queued { job, queued_at })) = next else {
@@ -261,21 +302,33 @@ fn work(shared: &Shared) {
         };
         let stats = &shared.stats;
         stats.queued.dec();
+        let started = Instant::now();
         stats
             .wait_seconds
-            .observe(queued_at.elapsed().as_secs_f64());
+            .observe(started.saturating_duration_since(queued_at).as_secs_f64());
         stats.running.inc();
         // `run` catches the job's panics itself; this keeps the worker alive regardless.
         let _ = catch_unwind(AssertUnwindSafe(job));
         stats.running.dec();
         stats.jobs.inc();
-        let more = {
+        if lane == Lane::Background {
+            stats.background_jobs.inc();
+        }
+        let ended = Instant::now();
+        let (woken, more_here) = {
             let mut q = shared.lock();
-            q.finished(key);
-            !q.turn.is_empty()
+            let woken = q.finished(
+                key,
+                ended.saturating_duration_since(started).as_secs_f64(),
+                ended,
+            );
+            (woken, q.any_ready(lane))
         };
-        if more {
-            shared.ready.notify_one();
+        if woken != Some(lane) {
+            shared.wake(woken);
+        }
+        if more_here {
+            ready.notify_one();
         }
     }
 }
@@ -293,7 +346,7 @@ mod tests {
     /// queued, flood first: the quiet job runs second, not eleventh.
     #[test]
     fn keys_take_turns() {
-        let pool = ComputePool::start(1, ComputeStats::default()).unwrap();
+        let pool = ComputePool::start(1, false, ComputeStats::default()).unwrap();
         let (release_tx, release_rx) = mpsc::channel::<()>();
         let (started_tx, started_rx) = mpsc::channel::<()>();
         pool.submit(
@@ -333,7 +386,7 @@ mod tests {
     /// runs, though a thread is free; another key's job does.
     #[test]
     fn a_key_holds_at_most_one_thread() {
-        let pool = ComputePool::start(2, ComputeStats::default()).unwrap();
+        let pool = ComputePool::start(2, false, ComputeStats::default()).unwrap();
         let (release_tx, release_rx) = mpsc::channel::<()>();
         let (event_tx, event_rx) = mpsc::channel::<&'static str>();
         let tx = event_tx.clone();
@@ -360,7 +413,7 @@ mod tests {
 
     #[tokio::test]
     async fn run_returns_values_and_panics_without_losing_the_worker() {
-        let pool = ComputePool::start(1, ComputeStats::default()).unwrap();
+        let pool = ComputePool::start(1, false, ComputeStats::default()).unwrap();
         let k = key("s");
         assert_eq!(pool.run(&k, || 6 * 7).await.unwrap(), 42);
         let panicked = pool.run(&k, || -> u32 { panic!("boom") }).await;
@@ -374,9 +427,57 @@ mod tests {
         assert_eq!(pool.run(&k, || 1).await.unwrap(), 1);
     }
 
+    /// With twenty sessions active, one that has used a core for the last second runs on
+    /// a background thread at the lowered priority; the others stay on the foreground.
+    #[tokio::test]
+    async fn a_heavy_session_runs_on_a_lower_priority_thread() {
+        let pool = ComputePool::start(2, true, ComputeStats::default()).unwrap();
+        for i in 0..20 {
+            pool.charge(&key(&format!("robot-{i}")), 0.01);
+        }
+        pool.charge(&key("flood"), 1.0);
+        let where_run = || {
+            let name = std::thread::current().name().map(str::to_string);
+            #[cfg(target_os = "linux")]
+            let nice = rustix::process::getpriority_process(Some(rustix::thread::gettid())).ok();
+            #[cfg(not(target_os = "linux"))]
+            let nice: Option<i32> = None;
+            (name, nice)
+        };
+        let (name, nice) = pool.run(&key("flood"), where_run).await.unwrap();
+        assert!(
+            name.as_deref()
+                .is_some_and(|n| n.starts_with("sgnav-compute-bg-")),
+            "{name:?}"
+        );
+        #[cfg(target_os = "linux")]
+        assert_eq!(nice, Some(BACKGROUND_NICE));
+        let (name, nice) = pool.run(&key("robot-3"), where_run).await.unwrap();
+        assert!(
+            name.as_deref().is_some_and(
+                |n| n.starts_with("sgnav-compute-") && !n.starts_with("sgnav-compute-bg-")
+            ),
+            "{name:?}"
+        );
+        #[cfg(target_os = "linux")]
+        assert_eq!(nice, Some(0));
+        // Without the lane the heavy session runs on the foreground.
+        let plain = ComputePool::start(2, false, ComputeStats::default()).unwrap();
+        for i in 0..20 {
+            plain.charge(&key(&format!("robot-{i}")), 0.01);
+        }
+        plain.charge(&key("flood"), 1.0);
+        let (name, _) = plain.run(&key("flood"), where_run).await.unwrap();
+        assert!(
+            name.as_deref()
+                .is_some_and(|n| !n.starts_with("sgnav-compute-bg-")),
+            "{name:?}"
+        );
+    }
+
     #[tokio::test]
     async fn jobs_run_off_the_async_workers() {
-        let pool = ComputePool::start(2, ComputeStats::default()).unwrap();
+        let pool = ComputePool::start(2, false, ComputeStats::default()).unwrap();
         let name = pool
             .run(&key("s"), || {
                 std::thread::current().name().map(str::to_string)

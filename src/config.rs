@@ -70,12 +70,25 @@ pub struct SessionConfig {
     pub fault_injection: bool,
 }
 
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ComputeConfig {
     /// Compute threads shared by all sessions, served round-robin by session; 0 (the
     /// default) is one per available CPU core.
     pub threads: usize,
+    /// Serve sessions far above their fair share of the pool (more than twice it, and more
+    /// than a quarter core) on as many background threads again, at a lower OS priority
+    /// (nice 10), so a flooding robot takes only the CPU the others leave.
+    pub background: bool,
+}
+
+impl Default for ComputeConfig {
+    fn default() -> Self {
+        Self {
+            threads: 0,
+            background: true,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -10,6 +10,7 @@
 pub mod api;
 pub mod auth;
 pub mod bench;
+pub mod bench_capacity;
 pub mod bench_geometry;
 pub mod bench_isolation;
 pub mod bench_llm;

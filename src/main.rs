@@ -43,7 +43,7 @@ enum Command {
     Sim(Box<sgnav_sim::runner::SimArgs>),
     /// Measure per-frame stage times and throughput under load (`sgnav-bench` adds the
     /// session heap).
-    Bench(sgnav::bench::BenchArgs),
+    Bench(Box<sgnav::bench::BenchArgs>),
     /// Run a recorded session again offline (a bag from `GET /v1/sessions/{id}/export`, or
     /// `--session ID` from the store; LLM sessions from their reasoner tapes) and report
     /// the first decision that differs. Exit status 0: identical; 1: a decision differs; 2:
@@ -155,7 +155,7 @@ fn main() -> ExitCode {
             Command::Keys {
                 command: KeysCommand::New { role, name },
             } => new_key(&role, &name).map(|()| ExitCode::SUCCESS),
-            Command::Bench(args) => sgnav::bench::run(args, None)
+            Command::Bench(args) => sgnav::bench::run(*args, None)
                 .await
                 .map(|()| ExitCode::SUCCESS),
             Command::Sim(args) => {

@@ -25,6 +25,7 @@ use axum::Router;
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::middleware::Next;
 use axum::response::Response;
+use axum::serve::ListenerExt;
 use error::RejectedSlug;
 use futures::future::Either;
 use pb::navigator_server::NavigatorServer;
@@ -170,7 +171,7 @@ pub async fn serve(
     let grace = Duration::from_secs_f64(cfg.server.shutdown_grace_s);
     let server = match tls {
         None => Either::Left(
-            axum::serve(listener, router)
+            axum::serve(listener.tap_io(|tcp| no_delay(tcp)), router)
                 .with_graceful_shutdown(drain)
                 .into_future(),
         ),
@@ -195,6 +196,16 @@ pub async fn serve(
     sweeper.cancel();
     tracing::info!("stopped");
     Ok(())
+}
+
+/// Turns Nagle's algorithm off on an accepted connection. Decisions are small writes
+/// that follow a frame; an HTTP/2 answer is several (headers, data, trailers), and with
+/// Nagle on each write after the first waits for the client's delayed ACK, which added
+/// about 13 ms to every gRPC answer on loopback (`sgnav bench --sessions`).
+pub(crate) fn no_delay(tcp: &tokio::net::TcpStream) {
+    if let Err(e) = tcp.set_nodelay(true) {
+        tracing::debug!(error = %e, "could not set TCP_NODELAY");
+    }
 }
 
 /// Deletes closed sessions past `storage.retention_closed_s`, once a minute (the first

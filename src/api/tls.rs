@@ -318,6 +318,7 @@ async fn accept_loop(
         tokio::select! {
             () = tx.closed() => return,
             (stream, peer) = axum::serve::Listener::accept(&mut tcp) => {
+                super::no_delay(&stream);
                 handshakes.spawn(handshake(
                     acceptor.clone(),
                     stream,

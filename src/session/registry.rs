@@ -207,8 +207,12 @@ impl Registry {
             max_image_pixels: cfg.perception.max_image_pixels,
         };
         let history: Arc<dyn HistoryStore> = Arc::new(MemoryHistory::new(cfg.history.clone()));
-        let compute = ComputePool::start(cfg.compute.threads, metrics.compute.clone())
-            .map_err(|e| anyhow::anyhow!("starting the compute threads: {e}"))?;
+        let compute = ComputePool::start(
+            cfg.compute.threads,
+            cfg.compute.background,
+            metrics.compute.clone(),
+        )
+        .map_err(|e| anyhow::anyhow!("starting the compute threads: {e}"))?;
         Ok(Arc::new(Self {
             compute,
             history,

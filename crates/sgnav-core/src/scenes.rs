@@ -199,7 +199,8 @@ pub fn frame(
 }
 
 /// Room grid of the benchmark apartment: `ROOMS_X` x `ROOMS_Y` rooms of `ROOM_SIDE_M`, walls
-/// 10 cm thick, a 0.9 m door in the middle of every shared wall.
+/// 10 cm thick, a 0.9 m door in the middle of every shared wall. More objects than its
+/// rooms hold get a larger, near-square apartment ([`room_layout`]).
 pub const ROOMS_X: usize = 6;
 pub const ROOMS_Y: usize = 3;
 pub const ROOM_SIDE_M: f32 = 4.0;
@@ -243,14 +244,22 @@ const CATEGORIES: [&str; 24] = [
 pub fn apartment(objects: usize, seed: u64) -> Result<(OccupancyGrid, Vec<SceneBox>), GraphError> {
     let map_err =
         |e: crate::mapping::MappingError| GraphError::InvalidConfig(format!("bench grid: {e}"));
-    let width_m = ROOMS_X as f32 * ROOM_SIDE_M;
-    let height_m = ROOMS_Y as f32 * ROOM_SIDE_M;
-    let mut grid = OccupancyGrid::new(GridSpec::default(), [width_m / 2.0, height_m / 2.0])
-        .map_err(map_err)?;
+    let (rooms_x, rooms_y) = room_layout(objects);
+    let width_m = rooms_x as f32 * ROOM_SIDE_M;
+    let height_m = rooms_y as f32 * ROOM_SIDE_M;
+    let default = GridSpec::default();
+    // A margin of a metre around the walls; the default 40 m grid unless that is too small.
+    let spec = GridSpec {
+        size_cells: default
+            .size_cells
+            .max(((width_m.max(height_m) + 2.0) / default.cell_m).ceil() as usize),
+        ..default
+    };
+    let mut grid = OccupancyGrid::new(spec, [width_m / 2.0, height_m / 2.0]).map_err(map_err)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut boxes = Vec::with_capacity(objects);
-    'rooms: for ry in 0..ROOMS_Y {
-        for rx in 0..ROOMS_X {
+    'rooms: for ry in 0..rooms_y {
+        for rx in 0..rooms_x {
             let (x0, y0) = (rx as f32 * ROOM_SIDE_M, ry as f32 * ROOM_SIDE_M);
             for sx in SLOT_X_M {
                 for sy in SLOT_Y_M {
@@ -304,6 +313,18 @@ pub fn apartment(objects: usize, seed: u64) -> Result<(OccupancyGrid, Vec<SceneB
         }
     }
     Ok((grid, boxes))
+}
+
+/// Rooms across and along: the 6 x 3 apartment while its 216 slots suffice (the bench's
+/// 200-object graph), else the nearest to square that holds every object.
+pub fn room_layout(objects: usize) -> (usize, usize) {
+    let slots = SLOT_X_M.len() * SLOT_Y_M.len();
+    let rooms = objects.div_ceil(slots);
+    if rooms <= ROOMS_X * ROOMS_Y {
+        return (ROOMS_X, ROOMS_Y);
+    }
+    let across = (rooms as f64).sqrt().ceil() as usize;
+    (across, rooms.div_ceil(across))
 }
 
 /// Whether `(a, b)` lies in a wall across the `a` axis (walls every room side along `a`,
@@ -378,4 +399,23 @@ pub fn bench_scene(objects: usize, detections: usize) -> Result<BenchScene, Grap
         boxes,
         warm_report,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 200-object bench keeps its 6 x 3 apartment; 1,000 objects get rooms enough, on a
+    /// grid that holds them.
+    #[test]
+    fn the_apartment_grows_with_the_object_count() {
+        assert_eq!(room_layout(200), (ROOMS_X, ROOMS_Y));
+        assert_eq!(room_layout(1000), (10, 9));
+        let (grid, boxes) = apartment(1000, 7).unwrap();
+        assert_eq!(boxes.len(), 1000);
+        for b in &boxes {
+            assert!(grid.world_to_cell([b.max[0], b.max[1]]).is_some(), "{b:?}");
+            assert!(grid.world_to_cell([b.min[0], b.min[1]]).is_some(), "{b:?}");
+        }
+    }
 }
