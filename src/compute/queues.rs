@@ -132,7 +132,7 @@ impl<J> Queues<J> {
         }
     }
 
-    /// Whether any lane has a key ready.
+    /// Whether `lane` has a key ready.
     pub fn any_ready(&self, lane: Lane) -> bool {
         self.turn.get(lane as usize).is_some_and(|t| !t.is_empty())
     }
@@ -198,6 +198,20 @@ mod tests {
         Arc::from(s)
     }
 
+    /// Charges `jobs` jobs of `job_s` seconds to `k`, one every `every_ms` from `t0`.
+    fn run_jobs(
+        q: &mut Queues<u32>,
+        k: &Arc<str>,
+        job_s: f64,
+        every_ms: u64,
+        jobs: u64,
+        t0: Instant,
+    ) {
+        for j in 0..jobs {
+            q.charge(k, job_s, t0 + Duration::from_millis(every_ms * j));
+        }
+    }
+
     /// Twenty sessions at 2 Hz with 10 ms frames, and one running 0.5 cores' worth: only
     /// the latter is heavy.
     #[test]
@@ -206,14 +220,10 @@ mod tests {
         let mut q: Queues<u32> = Queues::new(2, true);
         for i in 0..20 {
             let k = key(&format!("robot-{i}"));
-            for frame in 0..4 {
-                q.charge(&k, 0.010, t0 + Duration::from_millis(500 * frame));
-            }
+            run_jobs(&mut q, &k, 0.010, 500, 4, t0);
         }
         let flood = key("flood");
-        for ms in 0..100 {
-            q.charge(&flood, 0.010, t0 + Duration::from_millis(20 * ms));
-        }
+        run_jobs(&mut q, &flood, 0.010, 20, 100, t0);
         let now = t0 + Duration::from_secs(2);
         assert_eq!(q.lane_of("flood", now), Lane::Background);
         assert_eq!(q.lane_of("robot-3", now), Lane::Foreground);
@@ -233,9 +243,7 @@ mod tests {
         let t0 = Instant::now();
         let mut q: Queues<u32> = Queues::new(2, true);
         let flood = key("flood");
-        for ms in 0..100 {
-            q.charge(&flood, 0.020, t0 + Duration::from_millis(20 * ms));
-        }
+        run_jobs(&mut q, &flood, 0.020, 20, 100, t0);
         let now = t0 + Duration::from_secs(2);
         assert_eq!(q.lane_of("flood", now), Lane::Foreground);
         let other = key("other");
@@ -251,9 +259,7 @@ mod tests {
         for i in 0..8 {
             let k = key(&format!("robot-{i}"));
             // Eight sessions sharing two cores: a quarter core each, for two seconds.
-            for tick in 0..40 {
-                q.charge(&k, 0.0125, t0 + Duration::from_millis(50 * tick));
-            }
+            run_jobs(&mut q, &k, 0.0125, 50, 40, t0);
         }
         let now = t0 + Duration::from_secs(2);
         for i in 0..8 {
