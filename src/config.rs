@@ -146,8 +146,13 @@ pub struct NavigationConfig {
     /// Re-perception (policy `sgnav`): distinct views (k) a candidate needs besides S_thres.
     pub reperception_min_views: u32,
     /// Weight w of the travel term in the scene-graph frontier utility
-    /// U = P_fro / max P_fro + w · T(d); 0 ranks by the paper's P_fro alone.
+    /// U = P_fro / max P_fro + w · T(d) + w_room · R / max R; 0 ranks by the paper's P_fro
+    /// alone (with `frontier_room_weight` 0 too).
     pub frontier_travel_weight: f64,
+    /// Weight w_room of the room term: R is the goal's prior in the room the frontier lies in
+    /// or borders (blended with the untyped prior by the room type's confidence); 0 turns
+    /// room-level choice off.
+    pub frontier_room_weight: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -240,6 +245,7 @@ impl Default for NavigationConfig {
             max_verify_observations: 10,
             reperception_min_views: 3,
             frontier_travel_weight: 0.5,
+            frontier_room_weight: 1.0,
         }
     }
 }
@@ -338,11 +344,19 @@ impl Config {
             "perception.detection_max_depth_m",
             self.perception.detection_max_depth_m,
         );
-        let w = self.navigation.frontier_travel_weight;
-        if !(w.is_finite() && w >= 0.0) {
-            bad.push(format!(
-                "navigation.frontier_travel_weight must be >= 0, got {w}"
-            ));
+        for (name, w) in [
+            (
+                "navigation.frontier_travel_weight",
+                self.navigation.frontier_travel_weight,
+            ),
+            (
+                "navigation.frontier_room_weight",
+                self.navigation.frontier_room_weight,
+            ),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                bad.push(format!("{name} must be >= 0, got {w}"));
+            }
         }
         if !(self.map.min_depth_m.is_finite() && self.map.min_depth_m >= 0.0) {
             bad.push(format!(

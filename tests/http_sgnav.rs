@@ -77,8 +77,9 @@ fn assert_scene_graph_navigation(policy: &str, run: &Run, graph: &Value, room: &
             .expect("target among the frontiers");
         assert_eq!(num(&chosen["score"]), best, "{policy}: {d}");
         assert!(best > 0.0, "{policy}: {d}");
-        // The utility is P_fro / max P_fro + w · T(d) (w = 0.5 by default): take the travel
-        // term away and what is left is the scene graph's part, which must tell some
+        // The utility is P_fro / max P_fro + w · T(d) + w_room · R / max R (w = 0.5 and
+        // w_room = 1 by default): take the travel term away and what is left is the scene
+        // graph's part, its frontier and room terms each in [0, 1], which must tell some
         // frontiers apart (a distance-only ranking would leave nothing).
         let graph_part: Vec<f64> = frontiers
             .iter()
@@ -88,8 +89,8 @@ fn assert_scene_graph_navigation(policy: &str, run: &Run, graph: &Value, room: &
             .iter()
             .fold((f64::MAX, f64::MIN), |(lo, hi), &w| (lo.min(w), hi.max(w)));
         assert!(
-            hi <= 1.0 + 1e-4 && lo >= -1e-4,
-            "{policy}: normalised P_fro: {graph_part:?}"
+            hi <= 2.0 + 1e-4 && lo >= -1e-4,
+            "{policy}: normalised P_fro and room terms: {graph_part:?}"
         );
         if frontiers.len() >= 2 && hi - lo > 0.1 {
             scored_by_more_than_distance = true;

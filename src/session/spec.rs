@@ -157,6 +157,7 @@ impl SessionSpec {
             max_verify_observations: n.max_verify_observations,
             reperception_min_views: n.reperception_min_views,
             frontier_travel_weight: n.frontier_travel_weight as f32,
+            frontier_room_weight: n.frontier_room_weight as f32,
             graph: cfg.graph.clone(),
             // Validated at start-up; the default is the planner's solver anyway.
             fmm_solver: FmmSolver::parse(&m.planner).unwrap_or_default(),

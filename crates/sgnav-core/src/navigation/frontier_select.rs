@@ -2,18 +2,23 @@
 //! seeded random one kept until reached (the paper's "w/o SG" baseline), and the scene-graph
 //! policies the highest utility
 //!
-//! U_i = P_fro,i / max_k P_fro,k + w · T(d_i),  P_fro,i = Σ_j P_sub_j / D_ij,
+//! U_i = P_fro,i / max_k P_fro,k + w · T(d_i) + w_room · R_i / max_k R_k,
+//! P_fro,i = Σ_j P_sub_j / D_ij,
 //!
 //! with D_ij from subgraph j's centre to frontier i's centroid (the paper's form), d_i the
 //! agent's path distance to the frontier and T(d) = 2 · (1 − (clip(d, 0, 11.6) − 1.6) / 10)
 //! the travel term of the authors' released code. P_fro is normalised over every reachable
-//! frontier so that the two terms are on one scale whatever the graph's size; the weight w
-//! is `navigation.frontier_travel_weight` (0.5 by default; 0 gives the paper's pure
-//! P_fro ranking). Frontiers nearer than the minimum distance are used only when nothing
+//! frontier so that the terms are on one scale whatever the graph's size; the weight w
+//! is `navigation.frontier_travel_weight` (0.5 by default). R_i is the room-level choice the
+//! authors' code makes first (which room to search): the goal's prior in the room the
+//! frontier lies in or borders, so frontiers in rooms that predict the goal rank up and those
+//! in typed rooms that rule it out (a kitchen, for a bed) rank down against untyped space;
+//! w_room is `navigation.frontier_room_weight` (1.0 by default). Both weights 0 give the
+//! paper's pure P_fro ranking. Frontiers nearer than the minimum distance are used only when nothing
 //! else is left, and a chosen frontier is kept while it still exists and is not reached,
 //! so the agent does not dither between two.
 
-use super::planning::Candidate;
+use super::planning::{Candidate, FrontierRoom};
 use super::policy::Policy;
 use crate::geom::distance_m;
 use crate::reasoning::sgnav::{SubgraphScore, frontier_score};
@@ -41,6 +46,7 @@ pub fn travel_term(distance_m: f32) -> f32 {
 pub struct FrontierSelector {
     policy: Policy,
     travel_weight: f32,
+    room_weight: f32,
     min_frontier_distance_m: f32,
     /// Saved as its seed, stream and word position (see [`rng_state`]).
     #[serde(with = "rng_state")]
@@ -77,10 +83,12 @@ impl FrontierSelector {
         seed: u64,
         min_frontier_distance_m: f32,
         travel_weight: f32,
+        room_weight: f32,
     ) -> Self {
         Self {
             policy,
             travel_weight,
+            room_weight,
             min_frontier_distance_m,
             rng: ChaCha8Rng::seed_from_u64(seed),
             target: None,
@@ -94,6 +102,7 @@ impl FrontierSelector {
     pub(crate) fn same_setup(&self, fresh: &FrontierSelector) -> bool {
         self.policy == fresh.policy
             && self.travel_weight.to_bits() == fresh.travel_weight.to_bits()
+            && self.room_weight.to_bits() == fresh.room_weight.to_bits()
             && self.min_frontier_distance_m.to_bits() == fresh.min_frontier_distance_m.to_bits()
             && self.rng.get_seed() == fresh.rng.get_seed()
             && self.rng.get_stream() == fresh.rng.get_stream()
@@ -128,35 +137,41 @@ impl FrontierSelector {
     /// The score a frontier is ranked by among `pool`: the utility U for the scene-graph
     /// policies, 1 / distance otherwise.
     pub fn score(&self, scores: &[SubgraphScore], pool: &[Candidate], c: &Candidate) -> f64 {
-        let max = self
+        let norms = self
             .uses_scores(scores)
-            .then(|| max_p_fro(scores, pool.iter()));
-        self.score_with(scores, max, c)
+            .then(|| Norms::of(scores, pool.iter()));
+        self.score_with(scores, norms, c)
     }
 
     /// [`FrontierSelector::score`] for every frontier of `pool`, in order, normalising once.
     pub fn scores(&self, scores: &[SubgraphScore], pool: &[Candidate]) -> Vec<f64> {
-        let max = self
+        let norms = self
             .uses_scores(scores)
-            .then(|| max_p_fro(scores, pool.iter()));
+            .then(|| Norms::of(scores, pool.iter()));
         pool.iter()
-            .map(|c| self.score_with(scores, max, c))
+            .map(|c| self.score_with(scores, norms, c))
             .collect()
     }
 
-    /// The score given the pool's largest P_fro (`None` when the graph is not used).
-    fn score_with(&self, scores: &[SubgraphScore], max_p_fro: Option<f32>, c: &Candidate) -> f64 {
-        match max_p_fro {
-            Some(max) => f64::from(self.utility(scores, max, c)),
+    /// The score given the pool's normalisers (`None` when the graph is not used).
+    fn score_with(&self, scores: &[SubgraphScore], norms: Option<Norms>, c: &Candidate) -> f64 {
+        match norms {
+            Some(n) => f64::from(self.utility(scores, n, c)),
             None => 1.0 / f64::from(c.distance_m.max(0.05)),
         }
     }
 
-    /// U for `c` given the pool's largest P_fro.
-    fn utility(&self, scores: &[SubgraphScore], max_p_fro: f32, c: &Candidate) -> f32 {
+    /// U for `c` given the pool's normalisers.
+    fn utility(&self, scores: &[SubgraphScore], norms: Norms, c: &Candidate) -> f32 {
         let p = frontier_score(scores, c.centroid_m);
-        let graph = if max_p_fro > 0.0 { p / max_p_fro } else { 0.0 };
-        graph + self.travel_weight * travel_term(c.distance_m)
+        let graph = if norms.max_p_fro > 0.0 {
+            p / norms.max_p_fro
+        } else {
+            0.0
+        };
+        graph
+            + self.travel_weight * travel_term(c.distance_m)
+            + self.room_weight * room_term(norms, c)
     }
 
     /// Chooses among reachable `candidates` (non-empty for a choice) and makes it the target;
@@ -201,10 +216,10 @@ impl FrontierSelector {
                     // U from P_fro and travel; ties fall back to distance.
                     _ if scene_graph => {
                         // Normalised over every reachable frontier, as the reported scores are.
-                        let max = max_p_fro(scores, candidates.iter());
+                        let norms = Norms::of(scores, candidates.iter());
                         pool.iter().copied().max_by(|a, b| {
-                            self.utility(scores, max, a)
-                                .total_cmp(&self.utility(scores, max, b))
+                            self.utility(scores, norms, a)
+                                .total_cmp(&self.utility(scores, norms, b))
                                 .then(b.distance_m.total_cmp(&a.distance_m))
                         })
                     }
@@ -228,21 +243,60 @@ impl FrontierSelector {
     fn reason(&self, c: &Candidate, scores: &[SubgraphScore], pool: &[Candidate]) -> String {
         match self.policy {
             Policy::RandomFrontier => format!("random frontier, {:.1} m", c.distance_m),
-            Policy::Sgnav | Policy::SgnavNoRp if !scores.is_empty() => format!(
-                "frontier scored {:.2} by the scene graph (P_fro {:.2}), {:.1} m",
-                self.score(scores, pool, c),
-                frontier_score(scores, c.centroid_m),
-                c.distance_m
-            ),
+            Policy::Sgnav | Policy::SgnavNoRp if !scores.is_empty() => {
+                let room = match &c.room {
+                    Some(FrontierRoom {
+                        label: Some(label),
+                        goal_prior,
+                    }) if self.room_weight > 0.0 => {
+                        format!(", in or beside a {label} (goal prior {goal_prior:.2})")
+                    }
+                    _ => String::new(),
+                };
+                format!(
+                    "frontier scored {:.2} by the scene graph (P_fro {:.2}{room}), {:.1} m",
+                    self.score(scores, pool, c),
+                    frontier_score(scores, c.centroid_m),
+                    c.distance_m
+                )
+            }
             _ => format!("nearest frontier, {:.1} m", c.distance_m),
         }
     }
 }
 
-/// The largest P_fro among `pool`, for normalising.
-fn max_p_fro<'a>(scores: &[SubgraphScore], pool: impl Iterator<Item = &'a Candidate>) -> f32 {
-    pool.map(|c| frontier_score(scores, c.centroid_m))
-        .fold(0.0, f32::max)
+/// The pool's largest P_fro and R, for normalising.
+#[derive(Debug, Clone, Copy)]
+struct Norms {
+    max_p_fro: f32,
+    max_room: f32,
+}
+
+impl Norms {
+    fn of<'a>(scores: &[SubgraphScore], pool: impl Iterator<Item = &'a Candidate>) -> Self {
+        pool.fold(
+            Norms {
+                max_p_fro: 0.0,
+                max_room: 0.0,
+            },
+            |n, c| Norms {
+                max_p_fro: n.max_p_fro.max(frontier_score(scores, c.centroid_m)),
+                max_room: n
+                    .max_room
+                    .max(c.room.as_ref().map_or(0.0, |r| r.goal_prior)),
+            },
+        )
+    }
+}
+
+/// R_i / max_k R_k; 0 without room information.
+fn room_term(norms: Norms, c: &Candidate) -> f32 {
+    match &c.room {
+        Some(r) if norms.max_room > 0.0 && r.goal_prior.is_finite() => {
+            (r.goal_prior / norms.max_room).clamp(0.0, 1.0)
+        }
+        _ => 0.0,
+    }
 }
 
 #[cfg(test)]
@@ -257,6 +311,7 @@ mod tests {
             cell_m: [x, 0.0],
             centroid_m: [x, 0.3],
             distance_m,
+            room: None,
         }
     }
 
@@ -279,20 +334,20 @@ mod tests {
 
     #[test]
     fn fbe_takes_the_nearest_beyond_the_minimum_distance() {
-        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6, 0.0);
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6, 0.0, 0.0);
         let cs = [cand(0, 1.0, 1.0), cand(1, 3.0, 3.0), cand(2, -2.0, 2.0)];
         let (c, reason) = s.choose(&cs, [0.0, 0.0], &[]).unwrap();
         assert_eq!(c.id, 2, "the 1 m frontier is below the minimum");
         assert_eq!(reason, "nearest frontier, 2.0 m");
         // Only near frontiers left: the nearest of them.
-        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6, 0.0);
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 1.6, 0.0, 0.0);
         assert_eq!(s.choose(&cs[..1], [0.0, 0.0], &[]).unwrap().0.id, 0);
         assert!(s.choose(&[], [0.0, 0.0], &[]).is_none());
     }
 
     #[test]
     fn a_chosen_frontier_is_kept_until_reached_or_gone() {
-        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0);
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0, 0.0);
         let cs = [cand(0, 2.0, 2.0), cand(1, 5.0, 5.0)];
         assert_eq!(s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id, 0);
         // A nearer frontier appears; the kept one still exists and is not reached.
@@ -307,7 +362,7 @@ mod tests {
 
     #[test]
     fn scene_graph_policies_follow_the_score() {
-        let mut s = FrontierSelector::new(Policy::SgnavNoRp, 0, 0.0, 0.0);
+        let mut s = FrontierSelector::new(Policy::SgnavNoRp, 0, 0.0, 0.0, 0.0);
         let cs = [cand(0, 1.0, 1.0), cand(1, 6.0, 6.0)];
         // A likely subgraph right next to the far frontier.
         let scores = [score_at(6.2, 0.9), score_at(0.0, 0.05)];
@@ -316,7 +371,7 @@ mod tests {
         assert!(reason.starts_with("frontier scored"), "{reason}");
         assert!(s.score(&scores, &cs, &cs[1]) > s.score(&scores, &cs, &cs[0]));
         // Without scores it is nearest-first.
-        let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0, 0.0);
+        let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0, 0.0, 0.0);
         assert_eq!(s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id, 0);
     }
 
@@ -330,7 +385,7 @@ mod tests {
         let cs = [cand(0, 1.0, 1.0), cand(1, 9.0, 9.0)];
         let scores = [score_at(9.2, 0.9), score_at(0.0, 0.3)];
         let pick = |w: f32| {
-            let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0, w);
+            let mut s = FrontierSelector::new(Policy::Sgnav, 0, 0.0, w, 0.0);
             s.choose(&cs, [0.0, 0.0], &scores).unwrap().0.id
         };
         assert_eq!(pick(0.0), 1, "the paper's form follows the graph alone");
@@ -343,12 +398,59 @@ mod tests {
     }
 
     #[test]
+    fn the_room_term_leaves_rooms_that_rule_the_goal_out() {
+        let room = |label: Option<&str>, goal_prior: f32| {
+            Some(FrontierRoom {
+                label: label.map(str::to_string),
+                goal_prior,
+            })
+        };
+        // Looking for a bed: frontier 0 is 2 m away inside a kitchen (prior 0.01, typed with
+        // confidence 0.8, so R = 0.8 · 0.01 + 0.2 · 0.1), frontier 1 is 4 m away in untyped
+        // space (R = 0.1).
+        let mut kitchen = cand(0, 2.0, 2.0);
+        kitchen.room = room(Some("kitchen"), 0.028);
+        let mut open = cand(1, -4.0, 4.0);
+        open.room = room(None, 0.1);
+        let cs = [kitchen, open];
+        // One subgraph far off, about as far from every frontier.
+        let mut far = score_at(0.0, 0.5);
+        far.center_xy_m = [0.0, 100.0];
+        let scores = [far];
+        let pick = |room_weight: f32| {
+            let mut s = FrontierSelector::new(Policy::SgnavNoRp, 0, 0.0, 0.5, room_weight);
+            s.choose(&cs, [0.0, 0.0], &scores).unwrap()
+        };
+        assert_eq!(
+            pick(0.0).0.id,
+            0,
+            "without the room term the nearer one wins"
+        );
+        let (c, _) = pick(1.0);
+        assert_eq!(c.id, 1, "the room term outweighs 2 m of travel");
+        // A frontier beside a bedroom beats untyped space, and the reason names the room.
+        let mut bedroom = cand(2, 6.0, 6.0);
+        bedroom.room = room(Some("bedroom"), 0.8);
+        let cs = [cs[0].clone(), cs[1].clone(), bedroom];
+        let mut s = FrontierSelector::new(Policy::SgnavNoRp, 0, 0.0, 0.5, 1.0);
+        let (c, reason) = s.choose(&cs, [0.0, 0.0], &scores).unwrap();
+        assert_eq!(c.id, 2);
+        assert!(
+            reason.contains("beside a bedroom (goal prior 0.80)"),
+            "{reason}"
+        );
+        // fbe ignores rooms.
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.5, 1.0);
+        assert_eq!(s.choose(&cs, [0.0, 0.0], &scores).unwrap().0.id, 0);
+    }
+
+    #[test]
     fn random_frontier_is_seeded() {
         let cs: Vec<Candidate> = (0..8)
             .map(|i| cand(i, i as f32 * 2.0, 2.0 + i as f32))
             .collect();
         let picks = |seed| {
-            let mut s = FrontierSelector::new(Policy::RandomFrontier, seed, 0.0, 0.0);
+            let mut s = FrontierSelector::new(Policy::RandomFrontier, seed, 0.0, 0.0, 0.0);
             (0..5)
                 .map(|_| {
                     let id = s.choose(&cs, [0.0, 0.0], &[]).unwrap().0.id;
@@ -367,7 +469,7 @@ mod tests {
         // generator's buffered blocks (odd ones and block ends included); the draws after
         // it mix one-word (`u32`) and two-word (`u64`) reads.
         for words in [0usize, 1, 7, 16, 33, 64, 65, 1001] {
-            let mut a = FrontierSelector::new(Policy::RandomFrontier, 9, 0.0, 0.0);
+            let mut a = FrontierSelector::new(Policy::RandomFrontier, 9, 0.0, 0.0, 0.0);
             for _ in 0..words {
                 let _: u32 = a.rng.r#gen();
             }
@@ -385,7 +487,13 @@ mod tests {
                     .collect::<Vec<_>>()
             };
             assert_eq!(next(&mut a), next(&mut b), "after {words} words");
-            assert!(b.same_setup(&FrontierSelector::new(Policy::RandomFrontier, 9, 0.0, 0.0)));
+            assert!(b.same_setup(&FrontierSelector::new(
+                Policy::RandomFrontier,
+                9,
+                0.0,
+                0.0,
+                0.0
+            )));
         }
     }
 }

@@ -13,6 +13,9 @@ use crate::perception::Frame;
 const COLLISION_MARK_RADIUS_M: f32 = 0.08;
 /// Forward steps without progress before the current target is given up.
 const STUCK_STEPS_BEFORE_GIVING_UP: usize = 3;
+/// Turns without a step that moved before the target is given up: two full circles at 30°,
+/// more than the initial look-around plus any re-alignment ever needs.
+const TURNS_IN_PLACE_BEFORE_GIVING_UP: usize = 24;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MapperParams {
@@ -28,8 +31,8 @@ pub struct MapperParams {
 /// What one frame did to the map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct MapUpdate {
-    /// The last forward steps made no progress: whatever the agent was driving to should be
-    /// given up.
+    /// The last forward steps made no progress, or the agent has turned on the spot for two
+    /// full circles: whatever it was driving to should be given up.
     pub stuck: bool,
 }
 
@@ -117,7 +120,9 @@ impl Mapper {
             if let Some(p) = report.collision_point_m {
                 stamp_obstacle(grid, p, COLLISION_MARK_RADIUS_M);
             }
-            if report.no_progress_steps >= STUCK_STEPS_BEFORE_GIVING_UP {
+            if report.no_progress_steps >= STUCK_STEPS_BEFORE_GIVING_UP
+                || report.turns_in_place >= TURNS_IN_PLACE_BEFORE_GIVING_UP
+            {
                 update.stuck = true;
                 self.stuck.reset();
             }

@@ -59,6 +59,9 @@ pub struct NavParams {
     /// Weight of the travel term in the scene-graph policies' frontier utility (0: the
     /// paper's P_fro alone).
     pub frontier_travel_weight: f32,
+    /// Weight of the room term in the frontier utility (configuration
+    /// `navigation.frontier_room_weight`; 0 turns room-level choice off).
+    pub frontier_room_weight: f32,
     pub graph: GraphConfig,
     /// Fast-marching solver of the planner (configuration `map.planner`).
     pub fmm_solver: FmmSolver,
@@ -156,6 +159,7 @@ impl Navigator {
             p.seed,
             p.min_frontier_distance_m,
             p.frontier_travel_weight,
+            p.frontier_room_weight,
         );
         let fmm = FmmWorkspace::with_solver(p.fmm_solver);
         Ok(Self {

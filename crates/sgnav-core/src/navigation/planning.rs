@@ -70,6 +70,18 @@ pub struct Candidate {
     pub centroid_m: [f32; 2],
     /// Geodesic distance from the agent to `cell`.
     pub distance_m: f32,
+    /// The room the frontier lies in or borders, as the room term of the scene-graph
+    /// utility reads it; filled in by the navigator for those policies only.
+    pub room: Option<FrontierRoom>,
+}
+
+/// What the frontier utility's room term knows of a frontier's room.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierRoom {
+    /// The room's type, or `None` where the frontier is in no segmented room.
+    pub label: Option<String>,
+    /// R: the goal's prior there, `confidence · prior(type) + (1 − confidence) · prior(untyped)`.
+    pub goal_prior: f32,
 }
 
 /// For every frontier, its member cell nearest by path; unreachable frontiers, and cells
@@ -105,6 +117,7 @@ pub fn reachable_frontiers(
                 cell_m: geometry.cell_center_m(cell.0, cell.1),
                 centroid_m: f.centroid_m,
                 distance_m: d,
+                room: None,
             });
         }
     }

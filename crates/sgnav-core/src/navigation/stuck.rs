@@ -1,6 +1,7 @@
 //! Collision and no-progress detection from pose feedback: a robot (or simulator) that
 //! reports no bumps still reports where it is, and a forward step that did not move it
-//! means something is in the way.
+//! means something is in the way. Turning on the spot for two full circles without a step
+//! is the other way of being stuck: whatever the agent drives to, it cannot set off.
 
 use super::decision::Action;
 use crate::geom::{PlanarPose, distance_m};
@@ -29,12 +30,15 @@ pub struct StuckReport {
     /// Consecutive forward steps without progress; the caller gives up its target past a
     /// threshold of its choosing.
     pub no_progress_steps: usize,
+    /// Turns since the agent last moved.
+    pub turns_in_place: usize,
 }
 
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct StuckDetector {
     params: StuckParams,
     no_progress_steps: usize,
+    turns_in_place: usize,
 }
 
 impl StuckDetector {
@@ -42,11 +46,13 @@ impl StuckDetector {
         Self {
             params,
             no_progress_steps: 0,
+            turns_in_place: 0,
         }
     }
 
     /// Feeds one executed action with the poses before and after it. Turns neither count as
     /// progress nor reset the count: turning in place in front of a wall is not progress.
+    /// Turns are counted on their own until a step moves the agent.
     pub fn update(&mut self, before: PlanarPose, action: Action, after: PlanarPose) -> StuckReport {
         let mut collision_point_m = None;
         if action == Action::MoveForward {
@@ -62,11 +68,15 @@ impl StuckDetector {
                 }
             } else {
                 self.no_progress_steps = 0;
+                self.turns_in_place = 0;
             }
+        } else if matches!(action, Action::TurnLeft | Action::TurnRight) {
+            self.turns_in_place = self.turns_in_place.saturating_add(1);
         }
         StuckReport {
             collision_point_m,
             no_progress_steps: self.no_progress_steps,
+            turns_in_place: self.turns_in_place,
         }
     }
 
@@ -77,6 +87,7 @@ impl StuckDetector {
     /// Call on a new target, so a previous target's failures do not count against it.
     pub fn reset(&mut self) {
         self.no_progress_steps = 0;
+        self.turns_in_place = 0;
     }
 }
 
@@ -123,8 +134,17 @@ mod tests {
         assert_eq!(r.no_progress_steps, 2);
         let c = r.collision_point_m.unwrap();
         assert!((c[1] - 0.25 * 0.5f32.sin()).abs() < 1e-5);
+        assert_eq!(
+            r.turns_in_place, 1,
+            "one turn since the last step that moved"
+        );
         d.reset();
         let r = d.update(at(0.27, 0.5), Action::TurnLeft, at(0.27, 0.9));
         assert_eq!(r.no_progress_steps, 0);
+        assert_eq!(r.turns_in_place, 1);
+        let r = d.update(at(0.27, 0.9), Action::TurnRight, at(0.27, 0.5));
+        assert_eq!(r.turns_in_place, 2);
+        let r = d.update(at(0.27, 0.5), Action::MoveForward, at(0.5, 0.6));
+        assert_eq!(r.turns_in_place, 0, "a step that moved ends the count");
     }
 }

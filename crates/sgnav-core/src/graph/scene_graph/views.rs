@@ -47,6 +47,16 @@ impl OnlineGraph {
             .collect()
     }
 
+    /// The type and its confidence of the segmented room holding `xy_m` (an untyped room has
+    /// confidence 0); `None` outside every room.
+    pub fn room_type_at(&self, xy_m: [f32; 2]) -> Option<(String, f32)> {
+        let id = self.rooms.as_ref()?.room_at(xy_m)?;
+        Some(match self.room_labels.get(&id) {
+            Some(l) => (l.label.clone(), l.confidence),
+            None => (UNTYPED_ROOM.to_string(), 0.0),
+        })
+    }
+
     pub fn stats(&self) -> GraphStats {
         let rooms = self.rooms.as_ref().map_or(0, |m| m.rooms().len());
         let objects = self.objects.confirmed().count();

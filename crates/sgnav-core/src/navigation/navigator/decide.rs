@@ -3,6 +3,7 @@
 
 use super::{APPROACH_ARRIVED_M, Navigator, STOP_MARGIN_M};
 use crate::geom::{PlanarPose, wrap_angle_rad};
+use crate::graph::OnlineGraph;
 use crate::mapping;
 use crate::navigation::controller;
 use crate::navigation::decision::{
@@ -11,7 +12,13 @@ use crate::navigation::decision::{
 use crate::navigation::explainer::explain_frontier;
 use crate::navigation::frontier_select::TARGET_REACHED_M;
 use crate::navigation::goal_tracker::Assessment;
-use crate::navigation::planning::{PlanningMask, approach_cell, reachable_frontiers};
+use crate::navigation::planning::{FrontierRoom, PlanningMask, approach_cell, reachable_frontiers};
+use crate::navigation::policy::Policy;
+use crate::reasoning::Reasoner;
+
+/// The room type asked about for space in no typed room: the knowledge has no entry for it,
+/// so its prior is the knowledge's default.
+const UNTYPED_ROOM_TYPE: &str = "room";
 
 impl Navigator {
     pub(super) fn finish(&mut self, reason: String) -> Decision {
@@ -157,7 +164,19 @@ impl Navigator {
                 return self.finish(reason);
             }
         };
-        let candidates = reachable_frontiers(&found, field, self.frontiers.blacklist(), &geometry);
+        let mut candidates =
+            reachable_frontiers(&found, field, self.frontiers.blacklist(), &geometry);
+        if matches!(self.p.policy, Policy::Sgnav | Policy::SgnavNoRp) {
+            for c in &mut candidates {
+                c.room = Some(frontier_room(
+                    &self.graph,
+                    self.reasoner.as_ref(),
+                    &self.goal_canonical,
+                    c.cell_m,
+                    c.centroid_m,
+                ));
+            }
+        }
         if candidates.is_empty() {
             let reason = format!(
                 "no reachable frontier left after exploring {:.1} m²; {} not found",
@@ -252,4 +271,38 @@ pub(super) fn decision(
         frontiers: Vec::new(),
         timings_ms: Timings::default(),
     }
+}
+
+/// The room term's view of a frontier: of the rooms holding its reachable cell and its
+/// centroid (the frontier lies in the one and may border the other), the one whose
+/// blended goal prior is highest; untyped space where neither is in a room.
+fn frontier_room(
+    graph: &OnlineGraph,
+    reasoner: &dyn Reasoner,
+    goal: &str,
+    cell_m: [f32; 2],
+    centroid_m: [f32; 2],
+) -> FrontierRoom {
+    let untyped = reasoner.room_prior(UNTYPED_ROOM_TYPE, goal).clamp(0.0, 1.0);
+    let mut best = FrontierRoom {
+        label: None,
+        goal_prior: untyped,
+    };
+    let mut first = true;
+    for xy in [cell_m, centroid_m] {
+        let Some((label, confidence)) = graph.room_type_at(xy) else {
+            continue;
+        };
+        let c = confidence.clamp(0.0, 1.0);
+        let prior = reasoner.room_prior(&label, goal).clamp(0.0, 1.0);
+        let blended = c * prior + (1.0 - c) * untyped;
+        if first || blended > best.goal_prior {
+            best = FrontierRoom {
+                label: (c > 0.0).then_some(label),
+                goal_prior: blended,
+            };
+            first = false;
+        }
+    }
+    best
 }

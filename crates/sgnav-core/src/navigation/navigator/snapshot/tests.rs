@@ -43,6 +43,7 @@ fn params(policy: Policy, camera: Intrinsics) -> NavParams {
         max_verify_observations: 10,
         reperception_min_views: 3,
         frontier_travel_weight: 0.5,
+        frontier_room_weight: 1.0,
         graph: GraphConfig::default(),
         fmm_solver: FmmSolver::default(),
     }
