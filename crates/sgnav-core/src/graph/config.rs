@@ -113,7 +113,8 @@ pub struct RoomConfig {
     /// neighbour (or dropped when isolated).
     pub min_room_area_m2: f32,
     /// Two regions that touch along more than this are one room split by furniture: a door
-    /// is never this wide.
+    /// is never this wide. The contact is the smaller of the two regions' counts of cells
+    /// next to the other, about the boundary's length whatever its shape.
     pub merge_contact_m: f32,
     /// Room labels also spread this far into obstacle cells, so that an object (itself an
     /// obstacle on the map) is inside the room it stands in.

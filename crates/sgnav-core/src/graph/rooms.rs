@@ -17,6 +17,10 @@ use merge::merge_regions;
 
 mod merge;
 
+/// An obstacle line that goes on this far beyond a piece of furniture is a wall, and stays an
+/// obstacle where the furniture's footprint covers it; furniture is never this much wider than
+/// its footprint on the map.
+const WALL_RUN_BEYOND_FURNITURE_M: f32 = 0.5;
 /// Below this many cells of a room near a wall, its wall direction is not trusted and the
 /// map axes are used instead.
 const MIN_WALL_SAMPLES: usize = 20;
@@ -170,7 +174,8 @@ impl<T: Copy + PartialEq> Pad<T> {
 
 /// Segments the explored part of `grid`. `furniture_xy` are footprints (`min`, `max`, world
 /// metres) of known objects standing on the floor: they count as floor for segmentation, so
-/// that a table in mid-room cannot pass for a wall with two doors in it. Rooms that overlap
+/// that a table in mid-room cannot pass for a wall with two doors in it, except for wall cells
+/// they reach into (see [`walls_through_footprints`]). Rooms that overlap
 /// most with a room of `previous` keep its id; others take ids from `next_id`.
 pub(crate) fn segment_rooms(
     grid: &OccupancyGrid,
@@ -198,15 +203,22 @@ pub(crate) fn segment_rooms(
             obstacle.set(i, state == Some(Cell::Obstacle));
         }
     }
+    let mut footprint = Pad::new(w, h, false);
     for (lo, hi) in furniture_xy {
         let (Some(a), Some(b)) = (geometry.world_to_cell(*lo), geometry.world_to_cell(*hi)) else {
             continue;
         };
         for iy in a.1.max(rect.y0)..=b.1.min(rect.y1.saturating_sub(1)) {
             for ix in a.0.max(rect.x0)..=b.0.min(rect.x1.saturating_sub(1)) {
-                let i = free.at(ix - rect.x0, iy - rect.y0);
-                free.set(i, true);
+                footprint.set(free.at(ix - rect.x0, iy - rect.y0), true);
             }
+        }
+    }
+    let wall =
+        walls_through_footprints(&obstacle, &footprint, WALL_RUN_BEYOND_FURNITURE_M / cell_m);
+    for (_, _, i) in footprint.interior() {
+        if footprint.get(i) && !wall.get(i) {
+            free.set(i, true);
         }
     }
     let dist = distance_transform(&free);
@@ -300,6 +312,68 @@ pub(crate) fn segment_rooms(
     build_map(
         geometry, rect, &label, &free, &dist, &obstacle, previous, next_id,
     )
+}
+
+/// Obstacle cells inside furniture footprints that belong to a wall: the straight run of
+/// obstacle cells from them to one side (left, right, down or up) holds at least
+/// `min_run_cells` cells outside every footprint.
+/// A footprint from noisy depth can reach into the wall the furniture stands against; painted
+/// as floor, that stretch of wall would widen the doorway beside it into an opening wider than
+/// any door, and the rooms on both sides would merge. The furniture's own cells have runs that
+/// end at its edge, or cross a wall (at most its thickness outside), so they are still painted.
+fn walls_through_footprints(
+    obstacle: &Pad<bool>,
+    footprint: &Pad<bool>,
+    min_run_cells: f32,
+) -> Pad<bool> {
+    let mut wall = Pad::new(obstacle.w, obstacle.h, false);
+    // One sweep per side: `run` counts the cells outside footprints in the obstacle run from
+    // this cell back against the sweep's direction, this cell included; the border, never an
+    // obstacle, ends every run.
+    let mut run = Pad::new(obstacle.w, obstacle.h, 0.0f32);
+    let outside = |i: usize| if footprint.get(i) { 0.0 } else { 1.0 };
+    let (pw, h, w) = (obstacle.pw, obstacle.h, obstacle.w);
+    let mut sweep = |order: &mut dyn Iterator<Item = usize>, back: usize, fwd: bool| {
+        for i in order {
+            if !obstacle.get(i) {
+                run.set(i, 0.0);
+                continue;
+            }
+            let prev = if fwd {
+                i.wrapping_sub(back)
+            } else {
+                i.wrapping_add(back)
+            };
+            let r = run.get(prev) + outside(i);
+            run.set(i, r);
+            if footprint.get(i) && r >= min_run_cells {
+                wall.set(i, true);
+            }
+        }
+    };
+    let at = |x: usize, y: usize| (y + 1) * pw + x + 1;
+    // Runs reaching left, right, down (smaller y) and up.
+    sweep(
+        &mut (0..h).flat_map(|y| (0..w).map(move |x| at(x, y))),
+        1,
+        true,
+    );
+    sweep(
+        &mut (0..h).flat_map(|y| (0..w).rev().map(move |x| at(x, y))),
+        1,
+        false,
+    );
+    sweep(
+        &mut (0..w).flat_map(|x| (0..h).map(move |y| at(x, y))),
+        pw,
+        true,
+    );
+    sweep(
+        &mut (0..w).flat_map(|x| (0..h).rev().map(move |y| at(x, y))),
+        pw,
+        false,
+    );
+    wall
 }
 
 /// Chamfer distance (1, sqrt 2) in cells from each free cell to the nearest non-free cell;

@@ -33,8 +33,9 @@ const MAX_VOTES: usize = 4096;
 /// Objects whose box starts this close to the floor stand on it and count as floor for room
 /// segmentation. Their exact footprint is used (margin 0): shrinking it would leave a ring of
 /// obstacle cells around each piece of furniture that cuts rooms apart as surely as the
-/// furniture did, and an object pushed against a wall overlaps the wall by at most a voxel,
-/// less than any wall is thick.
+/// furniture did. A footprint that reaches into the wall behind the object (a mapped wall can
+/// be one cell thick) does not open it: segmentation keeps obstacle lines that run on beyond
+/// the footprint.
 const FLOOR_OBJECT_MAX_BOTTOM_M: f32 = 0.3;
 const FURNITURE_MARGIN_M: f32 = 0.0;
 /// Label of a room nobody has typed yet.

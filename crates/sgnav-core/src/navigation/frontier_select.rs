@@ -16,9 +16,10 @@
 //! w_room is `navigation.frontier_room_weight` (1.0 by default). Both weights 0 give the
 //! paper's pure P_fro ranking. Frontiers nearer than the minimum distance are used only when nothing
 //! else is left, and a chosen frontier is kept while it still exists and is not reached,
-//! so the agent does not dither between two.
+//! so the agent does not dither between two, unless the agent has not come nearer to it for
+//! [`TARGET_PATIENCE_STEPS`] choices.
 
-use super::planning::{Candidate, FrontierRoom};
+use super::planning::{BLACKLIST_RADIUS_M, Candidate, FrontierRoom};
 use super::policy::Policy;
 use crate::geom::distance_m;
 use crate::reasoning::sgnav::{SubgraphScore, frontier_score};
@@ -30,11 +31,36 @@ pub const TARGET_REACHED_M: f32 = 0.35;
 /// A frontier whose cell or centroid is this close to the kept target is still it.
 const SAME_TARGET_M: f32 = 0.5;
 
+/// A kept target is given up after this many choices in a row that did not bring the agent
+/// [`TARGET_PROGRESS_M`] nearer (by path) than it has been: the agent can shuttle between two
+/// spots without ever turning two full circles on one, when the planner's path runs where the
+/// controller will not step, and would otherwise do so until the step budget ran out. Far
+/// more than driving needs: a forward step makes 0.25 m, a half turn is 6 steps, and a path
+/// that grows because the map changed is made up in a few steps.
+pub const TARGET_PATIENCE_STEPS: u32 = 60;
+/// Progress that resets the patience count.
+pub const TARGET_PROGRESS_M: f32 = 0.25;
+
 /// The frontier being driven to.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrontierTarget {
     pub point_m: [f32; 2],
     pub reason: String,
+    /// Shortest path distance to it so far.
+    pub best_distance_m: f32,
+    /// Choices since `best_distance_m` last fell by [`TARGET_PROGRESS_M`].
+    pub stalled_steps: u32,
+}
+
+impl FrontierTarget {
+    /// Best distance and stalled count after a choice at path distance `distance_m`.
+    fn progress(&self, distance_m: f32) -> (f32, u32) {
+        if distance_m <= self.best_distance_m - TARGET_PROGRESS_M {
+            (distance_m, 0)
+        } else {
+            (self.best_distance_m, self.stalled_steps.saturating_add(1))
+        }
+    }
 }
 
 /// The authors' travel term T(d): 2 at 1.6 m, falling by 0.2 per metre to 0 at 11.6 m.
@@ -195,15 +221,31 @@ impl FrontierSelector {
                 .filter(|c| distance_m(c.cell_m, agent_xy_m) > TARGET_REACHED_M)
                 .cloned()
         });
+        let progress = match (&kept, &self.target) {
+            (Some(c), Some(t)) => Some(t.progress(c.distance_m)),
+            _ => None,
+        };
+        let (kept, progress, dropped) = match progress {
+            Some((_, stalled)) if stalled >= TARGET_PATIENCE_STEPS => {
+                let dropped = self.target.as_ref().map(|t| t.point_m);
+                self.give_up_target();
+                (None, None, dropped)
+            }
+            p => (kept, p, None),
+        };
+        // The caller left out frontiers near earlier given-up targets; this one's are left
+        // out here.
+        let fresh =
+            |c: &Candidate| dropped.is_none_or(|d| distance_m(c.cell_m, d) > BLACKLIST_RADIUS_M);
         let chosen = match kept {
             Some(c) => c,
             None => {
                 let far: Vec<&Candidate> = candidates
                     .iter()
-                    .filter(|c| c.distance_m >= self.min_frontier_distance_m)
+                    .filter(|c| fresh(c) && c.distance_m >= self.min_frontier_distance_m)
                     .collect();
                 let pool: Vec<&Candidate> = if far.is_empty() {
-                    candidates.iter().collect()
+                    candidates.iter().filter(|c| fresh(c)).collect()
                 } else {
                     far
                 };
@@ -232,9 +274,12 @@ impl FrontierSelector {
             }
         };
         let reason = self.reason(&chosen, scores, candidates);
+        let (best_distance_m, stalled_steps) = progress.unwrap_or((chosen.distance_m, 0));
         self.target = Some(FrontierTarget {
             point_m: chosen.cell_m,
             reason: reason.clone(),
+            best_distance_m,
+            stalled_steps,
         });
         Some((chosen, reason))
     }
@@ -358,6 +403,35 @@ mod tests {
         s.give_up_target();
         assert_eq!(s.blacklist().len(), 1);
         assert!(s.target().is_none());
+    }
+
+    #[test]
+    fn a_target_not_come_nearer_to_is_given_up() {
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0, 0.0);
+        let cs = |d: f32| [cand(0, 3.0, d), cand(1, -5.0, 5.0)];
+        assert_eq!(s.choose(&cs(3.0), [0.0, 0.0], &[]).unwrap().0.id, 0);
+        // Shuttling: the path distance swings between 2.9 m and 3.2 m, never 0.25 m below
+        // the best, so the patience runs out and the other frontier is chosen.
+        let mut ids = Vec::new();
+        for k in 0..TARGET_PATIENCE_STEPS {
+            let d = if k % 2 == 0 { 3.2 } else { 2.9 };
+            ids.push(s.choose(&cs(d), [0.0, 0.0], &[]).unwrap().0.id);
+        }
+        assert!(ids[..ids.len() - 1].iter().all(|&id| id == 0), "{ids:?}");
+        assert_eq!(ids.last(), Some(&1));
+        assert_eq!(s.blacklist(), &[[3.0, 0.0]]);
+        // Progress resets the count: a target approached 0.25 m at a time is kept.
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0, 0.0);
+        let far = |d: f32| [cand(0, 3.0, d), cand(1, -5.0, 50.0)];
+        for k in 0..3 * TARGET_PATIENCE_STEPS {
+            let d = 40.0 - 0.25 * (k / 50) as f32;
+            assert_eq!(
+                s.choose(&far(d), [0.0, 0.0], &[]).unwrap().0.id,
+                0,
+                "step {k}"
+            );
+        }
+        assert!(s.blacklist().is_empty());
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The mapper: the session's occupancy grid, built from depth frames. It creates the grid on
 //! the first pose, marks where a forward step was blocked (from pose feedback: a step that
-//! did not move the robot hit something), integrates each frame's depth, and keeps the
+//! did not move the robot hit something) and where a path led that the robot could not step
+//! onto (two full circles turned on the spot), integrates each frame's depth, and keeps the
 //! robot's own disk free so it can always plan out.
 
 use super::decision::Action;
@@ -16,6 +17,10 @@ const STUCK_STEPS_BEFORE_GIVING_UP: usize = 3;
 /// Turns without a step that moved before the target is given up: two full circles at 30°,
 /// more than the initial look-around plus any re-alignment ever needs.
 const TURNS_IN_PLACE_BEFORE_GIVING_UP: usize = 24;
+/// The aim closed after turning out is the first path point this far past the robot's
+/// radius: more than the stamp's radius, so that keeping the robot's own disk free does not
+/// erase the stamp again.
+const AIM_BEYOND_M: f32 = 0.1;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MapperParams {
@@ -48,6 +53,9 @@ pub struct Mapper {
     stuck: StuckDetector,
     /// Pose and action of the previous frame, to judge its outcome.
     last: Option<(PlanarPose, Action)>,
+    /// Where the previous decision's path left the robot's disk: the point it could not step
+    /// towards when it keeps turning on the spot.
+    aim_m: Option<[f32; 2]>,
 }
 
 impl Mapper {
@@ -61,6 +69,7 @@ impl Mapper {
             grid: None,
             integrator: Integrator::new(),
             last: None,
+            aim_m: None,
         }
     }
 
@@ -90,9 +99,15 @@ impl Mapper {
         Ok(())
     }
 
-    /// Remembers the action decided at `pose`, to judge its outcome on the next frame.
-    pub fn record_action(&mut self, pose: PlanarPose, action: Action) {
+    /// Remembers the action decided at `pose`, to judge its outcome on the next frame, and
+    /// the first point of the decision's `path_m` past the robot's disk (see [`AIM_BEYOND_M`]).
+    pub fn record_action(&mut self, pose: PlanarPose, action: Action, path_m: &[[f64; 2]]) {
         self.last = Some((pose, action));
+        let beyond_m = self.p.agent_radius_m + AIM_BEYOND_M;
+        self.aim_m = path_m
+            .iter()
+            .map(|p| [p[0] as f32, p[1] as f32])
+            .find(|&p| distance_m(p, pose.xy_m) > beyond_m);
     }
 
     /// Integrates one frame taken at `pose`. Fails (with a message for the client) when the
@@ -120,9 +135,15 @@ impl Mapper {
             if let Some(p) = report.collision_point_m {
                 stamp_obstacle(grid, p, COLLISION_MARK_RADIUS_M);
             }
-            if report.no_progress_steps >= STUCK_STEPS_BEFORE_GIVING_UP
-                || report.turns_in_place >= TURNS_IN_PLACE_BEFORE_GIVING_UP
-            {
+            let turned_out = report.turns_in_place >= TURNS_IN_PLACE_BEFORE_GIVING_UP;
+            if turned_out && let Some(aim) = self.aim_m {
+                // The planner keeps routing through a gap the controller will not step into
+                // (the planner tests cell centres, the controller the robot's disk against
+                // whole cells): closing the gap's entrance on the map makes the next plan
+                // go around it, or give up what lies only beyond it.
+                stamp_obstacle(grid, aim, COLLISION_MARK_RADIUS_M);
+            }
+            if report.no_progress_steps >= STUCK_STEPS_BEFORE_GIVING_UP || turned_out {
                 update.stuck = true;
                 self.stuck.reset();
             }
@@ -230,7 +251,7 @@ mod tests {
         m.update(&frame(pose, &k, depth.clone()), here).unwrap();
         let mut stuck = Vec::new();
         for _ in 0..3 {
-            m.record_action(here, Action::MoveForward);
+            m.record_action(here, Action::MoveForward, &[]);
             stuck.push(
                 m.update(&frame(pose, &k, depth.clone()), here)
                     .unwrap()
@@ -243,6 +264,41 @@ mod tests {
         let g = m.grid().unwrap();
         let (x, y) = g.world_to_cell(ahead).unwrap();
         assert_eq!(g.get(x, y), Some(Cell::Obstacle));
+    }
+
+    #[test]
+    fn turning_out_on_the_spot_closes_the_path_it_could_not_take() {
+        let (k, pose, depth) = room_frame(32, 24);
+        let mut m = mapper(k);
+        let here = planar(&pose);
+        m.update(&frame(pose, &k, depth.clone()), here).unwrap();
+        let (s, c) = here.yaw_rad.sin_cos();
+        let along = |d: f32| [here.xy_m[0] + d * c, here.xy_m[1] + d * s];
+        // Path points 0.15 m (inside the disk plus margin) and 0.35 m ahead.
+        let path: Vec<[f64; 2]> = [along(0.15), along(0.35)]
+            .iter()
+            .map(|p| [f64::from(p[0]), f64::from(p[1])])
+            .collect();
+        let mut stuck = Vec::new();
+        for _ in 0..TURNS_IN_PLACE_BEFORE_GIVING_UP {
+            m.record_action(here, Action::TurnLeft, &path);
+            stuck.push(
+                m.update(&frame(pose, &k, depth.clone()), here)
+                    .unwrap()
+                    .stuck,
+            );
+        }
+        assert_eq!(stuck.iter().filter(|s| **s).count(), 1);
+        assert_eq!(stuck.last(), Some(&true));
+        let g = m.grid().unwrap();
+        let (x, y) = g.world_to_cell(along(0.35)).unwrap();
+        assert_eq!(g.get(x, y), Some(Cell::Obstacle), "the aim is closed");
+        let (x, y) = g.world_to_cell(along(0.15)).unwrap();
+        assert_ne!(
+            g.get(x, y),
+            Some(Cell::Obstacle),
+            "the robot's own disk stays free"
+        );
     }
 
     #[test]

@@ -358,7 +358,8 @@ impl Navigator {
             plan: plan_started.elapsed().as_secs_f64() * 1000.0,
             total: 0.0,
         };
-        self.mapper.record_action(ingested.pose, decision.action);
+        self.mapper
+            .record_action(ingested.pose, decision.action, &decision.path);
         self.trajectory.push(ingested.pose.xy_m);
         decision
     }

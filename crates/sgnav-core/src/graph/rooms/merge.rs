@@ -17,7 +17,11 @@ pub(super) fn merge_regions(
 ) -> Vec<u32> {
     let n = regions as usize + 1;
     let mut area = vec![0usize; n];
-    let mut contact: BTreeMap<(u32, u32), usize> = BTreeMap::new();
+    // Cells of region `a` with a 4-neighbour in region `b`, per ordered pair. The contact of two
+    // regions is the smaller of their two counts: about the boundary's length in cells whatever
+    // its shape. Counting neighbouring pairs instead would count a staircase boundary (fronts
+    // meeting on a diagonal across a doorway) twice, and a 0.8 m door would pass for 1.6 m.
+    let mut sides: BTreeMap<(u32, u32), usize> = BTreeMap::new();
     for (_, _, i) in label.interior() {
         let a = label.get(i);
         if a == 0 {
@@ -26,11 +30,22 @@ pub(super) fn merge_regions(
         if let Some(slot) = area.get_mut(a as usize) {
             *slot += 1;
         }
-        for j in [i.wrapping_add(1), i.wrapping_add(label.pw)] {
+        let mut seen = [0u32; 4];
+        for (k, j) in label.four(i).into_iter().enumerate() {
             let b = label.get(j);
-            if b > 0 && b != a {
-                *contact.entry((a.min(b), a.max(b))).or_default() += 1;
+            if b > 0 && b != a && !seen[..k].contains(&b) {
+                *sides.entry((a, b)).or_default() += 1;
             }
+            if let Some(slot) = seen.get_mut(k) {
+                *slot = b;
+            }
+        }
+    }
+    let mut contact: BTreeMap<(u32, u32), usize> = BTreeMap::new();
+    for (&(a, b), &count) in &sides {
+        if a < b {
+            let other = sides.get(&(b, a)).copied().unwrap_or(0);
+            contact.insert((a, b), count.min(other));
         }
     }
     let mut parent: Vec<u32> = (0..n as u32).collect();

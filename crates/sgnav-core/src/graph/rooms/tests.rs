@@ -1,5 +1,6 @@
 //! Tests of `rooms`.
 
+use super::merge::merge_regions;
 use super::*;
 use crate::mapping::GridSpec;
 
@@ -122,18 +123,24 @@ fn ids_survive_resegmentation_and_wide_openings_do_not_split() {
     assert_eq!(one.rooms().len(), 1, "{:?}", one.rooms());
 }
 
-#[test]
-fn furniture_does_not_split_a_room() {
-    let mut g = two_rooms();
-    // A 2.6 x 0.6 m table across the middle of the left room leaves 0.7 m gaps.
-    for iy in 0..800 {
-        for ix in 0..800 {
+/// Marks the cells whose centres lie in `x_m` x `y_m` as obstacles.
+fn mark_obstacles(g: &mut OccupancyGrid, x_m: std::ops::Range<f32>, y_m: std::ops::Range<f32>) {
+    let n = g.size_cells();
+    for iy in 0..n {
+        for ix in 0..n {
             let c = g.cell_center_m(ix, iy);
-            if (-3.3..-0.7).contains(&c[0]) && (-0.3..0.3).contains(&c[1]) {
+            if x_m.contains(&c[0]) && y_m.contains(&c[1]) {
                 g.set(ix, iy, Cell::Obstacle);
             }
         }
     }
+}
+
+#[test]
+fn furniture_does_not_split_a_room() {
+    let mut g = two_rooms();
+    // A 2.6 x 0.6 m table across the middle of the left room leaves 0.7 m gaps.
+    mark_obstacles(&mut g, -3.3..-0.7, -0.3..0.3);
     let mut next = 1;
     let table = [([-3.3, -0.3], [-0.7, 0.3])];
     let map = segment_rooms(&g, &RoomConfig::default(), &table, None, &mut next);
@@ -142,4 +149,50 @@ fn furniture_does_not_split_a_room() {
     assert_ne!(map.room_at([-2.0, 1.0]), map.room_at([2.0, 1.0]));
     // The table's centre, an obstacle, is inside the room by the obstacle fill.
     assert_eq!(map.room_at([-2.0, 0.0]), map.room_at([-2.0, 1.0]));
+}
+
+#[test]
+fn furniture_reaching_into_a_wall_does_not_widen_the_door() {
+    let mut g = two_rooms();
+    // A bathtub against the shared wall, next to the doorway, in the right room; the wall goes
+    // on 0.7 m beyond it. Its footprint from the map reaches across the wall (noisy depth, a
+    // one-cell wall): painted as floor, 0.8 m of wall beside the door would be gone, and the
+    // rooms would merge through an opening of 1.7 m.
+    mark_obstacles(&mut g, 0.05..1.0, -1.3..-0.5);
+    let bathtub = [([-0.07, -1.3], [1.0, -0.5])];
+    let mut next = 1;
+    let map = segment_rooms(&g, &RoomConfig::default(), &bathtub, None, &mut next);
+    assert_eq!(map.rooms().len(), 2, "{:?}", map.rooms());
+    assert_ne!(map.room_at([-2.0, -1.0]), map.room_at([2.0, -1.0]));
+    // The bathtub itself still counts as floor of its room: the room has its full area.
+    let right = map.room_at([2.0, 1.0]).and_then(|id| map.room(id)).unwrap();
+    assert!((right.area_m2 - 16.0).abs() < 1.5, "{right:?}");
+}
+
+/// Two regions side by side on a `w` x `h` raster, split where `x < split(y)`.
+fn two_regions(w: usize, h: usize, split: impl Fn(usize) -> usize) -> Pad<u32> {
+    let mut label = Pad::new(w, h, 0u32);
+    for y in 0..h {
+        for x in 0..w {
+            let i = label.at(x, y);
+            label.set(i, if x < split(y) { 1 } else { 2 });
+        }
+    }
+    label
+}
+
+#[test]
+fn a_staircase_boundary_counts_its_length_not_its_steps() {
+    let cfg = RoomConfig::default();
+    let cell_m = 0.05;
+    // Fronts meeting on a 45° diagonal across a 1.0 m doorway (20 rows): 2 neighbouring pairs
+    // per row, 1 boundary cell per row and side. The boundary is 1.4 m long, under the 1.5 m
+    // that merges; counted by pairs it would be 2.0 m.
+    let diagonal = two_regions(80, 20, |y| 30 + y);
+    let roots = merge_regions(&diagonal, 2, &cfg, cell_m);
+    assert_ne!(roots[1], roots[2], "{roots:?}");
+    // A straight 2.0 m contact is furniture splitting one room: it merges.
+    let straight = two_regions(80, 40, |_| 40);
+    let roots = merge_regions(&straight, 2, &cfg, cell_m);
+    assert_eq!(roots[1], roots[2], "{roots:?}");
 }

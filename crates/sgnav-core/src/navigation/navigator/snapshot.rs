@@ -7,7 +7,7 @@
 //! from would have made.
 //!
 //! What a snapshot holds: the [`NavParams`] it was taken under, the mapper (occupancy grid
-//! with its inflation layer and counters, stuck detector, last pose and action), the online
+//! with its inflation layer and counters, stuck detector, last pose, action and aim), the online
 //! scene graph (see `graph::persist`), the goal tracker, the frontier selector (with its
 //! random generator's exact position), the chain-of-thought cache, the subgraph scores and
 //! the graph version they were computed for, the trajectory, this frame's frontier
@@ -55,7 +55,7 @@ use std::sync::Arc;
 
 /// Version of the snapshot layout and of every type in it; a snapshot of another version is
 /// refused.
-pub const SNAPSHOT_FORMAT_VERSION: u32 = 2;
+pub const SNAPSHOT_FORMAT_VERSION: u32 = 3;
 
 /// Format version (4 bytes) and checksum (8 bytes) before the postcard payload.
 const HEADER_BYTES: usize = 12;
