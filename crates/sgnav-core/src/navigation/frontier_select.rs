@@ -201,7 +201,8 @@ impl FrontierSelector {
     }
 
     /// Chooses among reachable `candidates` (non-empty for a choice) and makes it the target;
-    /// `None` when there is none.
+    /// `None` when there is none, or when the kept target has just been given up for want of
+    /// progress and every candidate lies within [`BLACKLIST_RADIUS_M`] of it.
     pub fn choose(
         &mut self,
         candidates: &[Candidate],

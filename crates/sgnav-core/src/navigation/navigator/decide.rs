@@ -10,7 +10,7 @@ use crate::navigation::decision::{
     Action, Decision, Explanation, FrontierInfo, Mode, Target, TargetKind, Timings,
 };
 use crate::navigation::explainer::explain_frontier;
-use crate::navigation::frontier_select::TARGET_REACHED_M;
+use crate::navigation::frontier_select::{TARGET_PATIENCE_STEPS, TARGET_REACHED_M};
 use crate::navigation::goal_tracker::Assessment;
 use crate::navigation::planning::{FrontierRoom, PlanningMask, approach_cell, reachable_frontiers};
 use crate::navigation::policy::Policy;
@@ -187,7 +187,18 @@ impl Navigator {
         }
         let Some((chosen, reason)) = self.frontiers.choose(&candidates, pose.xy_m, &self.scores)
         else {
-            return self.finish("no frontier could be chosen".to_string());
+            // `choose` refuses only when it has just given up the kept target and every
+            // frontier left lies beside it.
+            let reason = format!(
+                "gave up the frontier at ({:.2}, {:.2}) m after {TARGET_PATIENCE_STEPS} choices \
+                 without coming nearer, and every reachable frontier lies beside it; {} not \
+                 found after exploring {:.1} m²",
+                self.frontiers.blacklist().last().map_or(f32::NAN, |p| p[0]),
+                self.frontiers.blacklist().last().map_or(f32::NAN, |p| p[1]),
+                self.p.goal_label,
+                grid.explored_area_m2(),
+            );
+            return self.finish(reason);
         };
         let Some(path) =
             mapping::plan_path(field, chosen.cell, mapping::DEFAULT_WAYPOINT_SPACING_M)
