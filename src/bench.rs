@@ -73,6 +73,8 @@ pub struct BenchArgs {
     pub isolation: crate::bench_isolation::IsolationArgs,
     #[command(flatten)]
     pub capacity: crate::bench_capacity::CapacityArgs,
+    #[command(flatten)]
+    pub gpu: crate::bench_gpu_host::GpuHostArgs,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -547,6 +549,9 @@ pub async fn run(args: BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()>
             skip_relations: args.llm_skip_relations,
         })
         .await;
+    }
+    if !args.gpu.gpu_host.is_empty() {
+        return crate::bench_gpu_host::run(&args.gpu).await;
     }
     if !args.capacity.sessions.is_empty() {
         return crate::bench_capacity::run(&args.capacity).await;

@@ -99,8 +99,9 @@ fn check_relations(rels: &[Option<String>], expected: usize) -> PropertyResult {
     Ok(())
 }
 
-/// One question of every kind, so that each reply validator runs.
-fn fuzz_queries() -> Vec<Query> {
+/// One question of every kind, so that each reply validator runs (also the stand-in LLM
+/// host's check that its answers parse).
+pub(crate) fn fuzz_queries() -> Vec<Query> {
     let subgraph = SubgraphText {
         nodes: vec!["sofa".into(), "tv".into()],
         edges: vec!["sofa opposite to tv".into()],

@@ -12,6 +12,7 @@ pub mod auth;
 pub mod bench;
 pub mod bench_capacity;
 pub mod bench_geometry;
+pub mod bench_gpu_host;
 pub mod bench_graph;
 pub mod bench_isolation;
 pub mod bench_llm;

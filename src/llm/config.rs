@@ -91,6 +91,14 @@ pub struct LlmConfig {
     pub batch_max_pairs: usize,
     /// Answers kept in each cache.
     pub cache_capacity: usize,
+    /// Answer a question from the pool's caches (by question and by exact prompt) when it
+    /// was answered before. Off, every question is sent (identical questions in flight
+    /// still share one request); `sgnav bench --gpu-host` compares the two.
+    pub cache_answers: bool,
+    /// Serve decision-path questions (chain-of-thought steps, room types) before edge
+    /// questions. Off, the queue serves both classes in arrival order (sessions still take
+    /// turns within each); `sgnav bench --gpu-host` compares the two.
+    pub prioritize_decisions: bool,
     /// A question that failed is answered by the embedded reasoner for this long before it
     /// is sent again.
     pub retry_failed_after_ms: u64,
@@ -117,6 +125,8 @@ impl Default for LlmConfig {
             breaker_cooldown_ms: 5_000,
             batch_max_pairs: 16,
             cache_capacity: 50_000,
+            cache_answers: true,
+            prioritize_decisions: true,
             retry_failed_after_ms: 5_000,
             sync_timeout_ms: 300_000,
             max_tokens: 96,

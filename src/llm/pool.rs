@@ -123,7 +123,11 @@ impl Inner {
             .map(|e| Endpoint::new(e, &cfg))
             .collect();
         let state = State {
-            queue: FairQueue::new(cfg.queue_capacity, cfg.per_session_queue),
+            queue: FairQueue::new(
+                cfg.queue_capacity,
+                cfg.per_session_queue,
+                cfg.prioritize_decisions,
+            ),
             flights: Flights::default(),
             category: BoundedCache::new(cfg.cache_capacity),
             exact: BoundedCache::new(cfg.cache_capacity),
@@ -219,12 +223,14 @@ impl LlmPool {
             });
         let mut st = lock(&inner.state);
         st.sessions.entry(session).submitted += 1;
-        if let Some(reply) = st.category.get(&query) {
-            inner.count_cache("category", "hit");
-            st.sessions.entry(session).cache_hits += 1;
-            return Ticket::filled(Ok(reply), notify);
+        if inner.cfg.cache_answers {
+            if let Some(reply) = st.category.get(&query) {
+                inner.count_cache("category", "hit");
+                st.sessions.entry(session).cache_hits += 1;
+                return Ticket::filled(Ok(reply), notify);
+            }
+            inner.count_cache("category", "miss");
         }
-        inner.count_cache("category", "miss");
         if st.unanswerable.peek(&query).is_some() {
             return Ticket::filled(Err(LlmError::Unanswerable), notify);
         }
@@ -344,6 +350,28 @@ mod tests {
         assert!(lock(&pool.inner.state).queue.is_empty(), "nothing queued");
         let s = pool.session_stats("a");
         assert_eq!((s.submitted, s.cache_hits), (2, 1));
+    }
+
+    #[test]
+    fn without_answer_caching_an_answered_question_is_asked_again() {
+        let pool = LlmPool::idle(LlmConfig {
+            cache_answers: false,
+            ..LlmConfig::default()
+        });
+        let reply = Reply::Distance {
+            distance_m: 2.0,
+            reason: "r".into(),
+        };
+        lock(&pool.inner.state)
+            .category
+            .insert(distance("sofa"), reply.clone());
+        let t = ticket(&pool, "a", distance("sofa"));
+        assert_eq!(t.result(), None, "not answered from the cache");
+        assert_eq!(lock(&pool.inner.state).queue.len_of(Priority::Decision), 1);
+        // Its answer lands but is not kept for the next asker.
+        pool.inner.resolve(&distance("lamp"), Ok(reply));
+        assert_eq!(lock(&pool.inner.state).category.len(), 1);
+        assert_eq!(pool.session_stats("a").cache_hits, 0);
     }
 
     #[test]

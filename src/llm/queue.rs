@@ -1,7 +1,9 @@
 //! The pool's bounded, fair queue. Questions wait per session; each priority class serves
 //! its sessions round-robin, so a session with a hundred questions queued delays another
 //! session's next question by at most one question per other session, never by its whole
-//! backlog. Decision-path questions are always served before edge questions.
+//! backlog. Decision-path questions are served before edge questions, unless the queue was
+//! made without priorities (`llm.prioritize_decisions = false`, for the bench's comparison):
+//! then the class whose next question arrived first is served.
 
 use super::query::Priority;
 use std::collections::{HashMap, VecDeque};
@@ -28,6 +30,8 @@ pub struct Dequeued<T> {
 struct Entry<T> {
     job: T,
     dispatch_mark: u64,
+    /// Arrival order over both classes.
+    arrival: u64,
 }
 
 struct Class<T> {
@@ -51,6 +55,8 @@ pub struct FairQueue<T> {
     per_session: usize,
     len: usize,
     dispatched: u64,
+    arrived: u64,
+    prioritize: bool,
 }
 
 fn class_index(p: Priority) -> usize {
@@ -61,7 +67,9 @@ fn class_index(p: Priority) -> usize {
 }
 
 impl<T> FairQueue<T> {
-    pub fn new(capacity: usize, per_session: usize) -> Self {
+    /// A queue of at most `capacity` jobs, `per_session` of them per session; with
+    /// `prioritize`, decision-path jobs are always served first.
+    pub fn new(capacity: usize, per_session: usize, prioritize: bool) -> Self {
         Self {
             classes: [Class::default(), Class::default()],
             per_session_len: HashMap::new(),
@@ -69,6 +77,8 @@ impl<T> FairQueue<T> {
             per_session: per_session.max(1),
             len: 0,
             dispatched: 0,
+            arrived: 0,
+            prioritize,
         }
     }
 
@@ -100,7 +110,9 @@ impl<T> FairQueue<T> {
         q.push_back(Entry {
             job,
             dispatch_mark: self.dispatched,
+            arrival: self.arrived,
         });
+        self.arrived += 1;
         *self.per_session_len.entry(session.to_string()).or_default() += 1;
         self.len += 1;
         Ok(())
@@ -133,9 +145,24 @@ impl<T> FairQueue<T> {
         })
     }
 
-    /// The next job: decision-path first, sessions in turn within a class.
+    /// Arrival number of the job `pop_class(p)` would return.
+    fn next_arrival(&self, p: Priority) -> Option<u64> {
+        let class = &self.classes[class_index(p)];
+        let session = class.ring.front()?;
+        class.jobs.get(session)?.front().map(|e| e.arrival)
+    }
+
+    /// The next job, sessions in turn within a class: decision-path first, or without
+    /// priorities from the class whose next job arrived first.
     pub fn pop(&mut self) -> Option<Dequeued<T>> {
-        Priority::ALL.into_iter().find_map(|p| self.pop_class(p))
+        if self.prioritize {
+            return Priority::ALL.into_iter().find_map(|p| self.pop_class(p));
+        }
+        let first = Priority::ALL
+            .into_iter()
+            .filter_map(|p| self.next_arrival(p).map(|a| (a, p)))
+            .min_by_key(|(a, _)| *a)?;
+        self.pop_class(first.1)
     }
 
     /// Up to `max` more jobs of class `p`, sessions in turn (to merge into one request).
@@ -157,7 +184,7 @@ mod tests {
 
     #[test]
     fn round_robin_priority_and_bounds() {
-        let mut q = FairQueue::new(100, 50);
+        let mut q = FairQueue::new(100, 50, true);
         for i in 0..40 {
             q.push("chatty", Priority::Decision, i).unwrap();
         }
@@ -181,7 +208,7 @@ mod tests {
         let rest: Vec<i32> = std::iter::from_fn(|| q.pop()).map(|d| d.job).collect();
         assert_eq!(rest.last(), Some(&200));
         assert!(q.is_empty());
-        let mut q = FairQueue::new(3, 2);
+        let mut q = FairQueue::new(3, 2, true);
         q.push("a", Priority::Edge, 1).unwrap();
         q.push("a", Priority::Decision, 2).unwrap();
         assert_eq!(q.push("a", Priority::Edge, 3), Err(QueueError::SessionFull));
@@ -190,5 +217,20 @@ mod tests {
         let batch = q.pop_many(Priority::Edge, 10);
         assert_eq!(batch.iter().map(|d| d.job).collect::<Vec<_>>(), vec![1, 4]);
         assert_eq!(q.len_of(Priority::Decision), 1);
+    }
+
+    #[test]
+    fn without_priorities_classes_are_served_in_arrival_order() {
+        let order = |prioritize: bool| -> Vec<i32> {
+            let mut q = FairQueue::new(100, 50, prioritize);
+            q.push("a", Priority::Edge, 1).unwrap();
+            q.push("b", Priority::Decision, 2).unwrap();
+            q.push("a", Priority::Edge, 3).unwrap();
+            q.push("a", Priority::Decision, 4).unwrap();
+            std::iter::from_fn(|| q.pop()).map(|d| d.job).collect()
+        };
+        assert_eq!(order(false), vec![1, 2, 3, 4]);
+        // With priorities both decision jobs go first.
+        assert_eq!(order(true), vec![2, 4, 1, 3]);
     }
 }

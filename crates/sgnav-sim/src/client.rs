@@ -146,6 +146,9 @@ pub struct SessionParams<'a> {
 pub struct ReasonerTraffic {
     pub llm_calls: u64,
     pub llm_questions: u64,
+    /// Questions the pool answered from its caches.
+    #[serde(default)]
+    pub llm_cache_hits: u64,
     pub llm_fallbacks: u64,
     #[serde(default)]
     pub llm_stand_in_scores: u64,
@@ -192,6 +195,7 @@ impl NavClient {
         Ok(ReasonerTraffic {
             llm_calls: r.llm_calls,
             llm_questions: r.llm_questions,
+            llm_cache_hits: r.llm_cache_hits,
             llm_fallbacks: r.llm_fallbacks,
             llm_stand_in_scores: r.llm_stand_in_scores,
             uncached_protocol_requests: r.uncached_protocol_requests,

@@ -30,6 +30,10 @@ pub struct EpisodeSettings {
     pub success_m: f64,
     pub detector: DetectorConfig,
     pub depth_noise: f32,
+    /// A robot on a clock: each frame is sent no sooner than this long after the previous
+    /// one was sent (a late answer sends the next frame at once). `None`: as fast as the
+    /// service answers, which is what the evaluation does.
+    pub frame_period: Option<std::time::Duration>,
 }
 
 impl EpisodeSettings {
@@ -257,6 +261,7 @@ pub(crate) async fn run_episode_with(
     let mut o = Outcome::start(&ep, sim.max_steps);
     let mut detector = NoisyDetector::new(sim.detector.clone(), ep.seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(ep.seed ^ 0x005e_ed0f_de97);
+    let mut next_send = tokio::time::Instant::now();
     for seq in 1..=u64::from(sim.max_steps) {
         let (e, s, agent, goal) = (env.clone(), sim.clone(), o.agent, ep.goal.clone());
         let (frame, truth, d, r) = tokio::task::spawn_blocking(move || {
@@ -268,6 +273,10 @@ pub(crate) async fn run_episode_with(
         rng = r;
         let step = seq as u32;
         o.sightings.record(step, &truth);
+        if let Some(period) = sim.frame_period {
+            tokio::time::sleep_until(next_send).await;
+            next_send = tokio::time::Instant::now().max(next_send + period);
+        }
         let answer = match channel.submit(frame).await {
             Ok(a) => a,
             Err(e) => {
@@ -410,6 +419,7 @@ mod tests {
             success_m: 1.0,
             detector: DetectorConfig::default(),
             depth_noise: 0.0,
+            frame_period: None,
         }
     }
 

@@ -314,7 +314,13 @@ impl Service {
 }
 
 /// Houses and their episodes for one seed.
-type Suites = Vec<(Arc<HouseEnv>, Vec<Episode>)>;
+pub type Suites = Vec<(Arc<HouseEnv>, Vec<Episode>)>;
+
+/// The houses and episodes `args` would run for `seed`, and where the scenes came from
+/// (for benches that play the simulator's episodes their own way).
+pub async fn prepare_suite(args: &SimArgs, seed: u64) -> anyhow::Result<(Suites, String)> {
+    prepare(args, seed).await
+}
 
 async fn prepare(args: &SimArgs, seed: u64) -> anyhow::Result<(Suites, String)> {
     let (n_houses, per_house) = args.suite.size();
@@ -572,6 +578,7 @@ fn sim_settings(
         success_m: args.success_distance_m,
         detector: detector.clone(),
         depth_noise: args.depth_noise,
+        frame_period: None,
     }
 }
 

@@ -212,8 +212,13 @@ async fn run_work(inner: Arc<Inner>, endpoint_index: usize, work: Work) {
         }
     };
     let key = exact_key(&endpoint.cfg.model, &prompt);
-    let cached = lock(&inner.state).exact.get(&key);
-    inner.count_cache("exact", if cached.is_some() { "hit" } else { "miss" });
+    let cached = if inner.cfg.cache_answers {
+        let cached = lock(&inner.state).exact.get(&key);
+        inner.count_cache("exact", if cached.is_some() { "hit" } else { "miss" });
+        cached
+    } else {
+        None
+    };
     let mut release = Release::Neutral;
     let replies = match cached.map(|c| parse(&c)) {
         Some(Ok(r)) => Ok(r),
@@ -234,7 +239,9 @@ async fn run_work(inner: Arc<Inner>, endpoint_index: usize, work: Work) {
                         release = Release::Success;
                         match parse(&c) {
                             Ok(r) => {
-                                lock(&inner.state).exact.insert(key, c);
+                                if inner.cfg.cache_answers {
+                                    lock(&inner.state).exact.insert(key, c);
+                                }
                                 break Ok(r);
                             }
                             Err(why) => {

@@ -144,13 +144,14 @@ impl Flights {
 }
 
 impl Inner {
-    /// Settles `query`: caches an answer (or marks a question whose reply was invalid
+    /// Settles `query`: caches an answer (when `llm.cache_answers`; or marks a question whose reply was invalid
     /// twice as unanswerable), counts a failure, and fills the ticket of every waiter,
     /// counting each waiter's session as answered or failed.
     pub(super) fn resolve(&self, query: &Query, result: Result<Reply, LlmError>) {
         let mut st = lock(&self.state);
         match &result {
-            Ok(reply) => st.category.insert(query.clone(), reply.clone()),
+            Ok(reply) if self.cfg.cache_answers => st.category.insert(query.clone(), reply.clone()),
+            Ok(_) => {}
             Err(LlmError::InvalidReply(_)) => st.unanswerable.insert(query.clone(), ()),
             Err(_) => {}
         }
