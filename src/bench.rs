@@ -75,6 +75,10 @@ pub struct BenchArgs {
     pub capacity: crate::bench_capacity::CapacityArgs,
     #[command(flatten)]
     pub gpu: crate::bench_gpu_host::GpuHostArgs,
+    #[command(flatten)]
+    pub skfmm: crate::bench_skfmm::SkfmmArgs,
+    #[command(flatten)]
+    pub episode: crate::bench_episode::EpisodeSpeedArgs,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -549,6 +553,16 @@ pub async fn run(args: BenchArgs, heap: Option<HeapProbe>) -> anyhow::Result<()>
             skip_relations: args.llm_skip_relations,
         })
         .await;
+    }
+    if args.episode.episode_speed > 0 {
+        return crate::bench_episode::run(&args.episode).await;
+    }
+    if args.skfmm.compare_skfmm {
+        let a = args.clone();
+        return tokio::task::spawn_blocking(move || {
+            crate::bench_skfmm::run(&a.skfmm, a.explored_side_m)
+        })
+        .await?;
     }
     if !args.gpu.gpu_host.is_empty() {
         return crate::bench_gpu_host::run(&args.gpu).await;

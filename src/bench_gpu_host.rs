@@ -24,7 +24,7 @@ pub mod standin;
 use crate::bench::summarize;
 use sgnav_sim::client::{NavClient, Transport};
 use sgnav_sim::metrics::EpisodeResult;
-use sgnav_sim::play::{EpisodeSettings, run_episode};
+use sgnav_sim::play::run_episode;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::task::JoinSet;
@@ -100,7 +100,7 @@ struct SimCli {
 
 /// One episode per robot, taken across the houses in turn (episode 0 of every house, then
 /// episode 1, ...), so that robots share houses only when there are more robots than houses.
-fn pick_episodes(
+pub(crate) fn pick_episodes(
     suites: &sgnav_sim::runner::Suites,
     robots: usize,
 ) -> Vec<(
@@ -165,25 +165,12 @@ async fn measure(
     let host = standin::RunningHost::start(args.gpu_host_seed).await?;
     let (base, stop, done) = start_service(args, variant, &host.base_url, robots).await?;
     let client = NavClient::connect(Transport::Http, &base).await?;
-    let detector = sim
-        .detector_profile
-        .config_with(sim.detector.as_deref())
-        .map_err(|e| anyhow::anyhow!("detector: {e}"))?;
     let period = Duration::from_secs_f64(1.0 / args.gpu_host_rate_hz.max(0.01));
-    let settings = Arc::new(EpisodeSettings {
-        reasoner: "llm".to_string(),
-        sync_llm: false,
-        save_maps: None,
-        out: None,
-        width: sim.width,
-        height: sim.height,
-        hfov_deg: sim.hfov_deg,
-        max_steps: args.gpu_host_steps,
-        success_m: sim.success_distance_m,
-        detector,
-        depth_noise: sim.depth_noise,
-        frame_period: Some(period),
-    });
+    let mut settings = sgnav_sim::runner::bench_settings(sim, Some(period))?;
+    settings.reasoner = "llm".to_string();
+    settings.sync_llm = false;
+    settings.max_steps = args.gpu_host_steps;
+    let settings = Arc::new(settings);
     let picked = pick_episodes(suites, robots);
     let n = picked.len();
     let mut tasks: JoinSet<anyhow::Result<(EpisodeResult, Duration)>> = JoinSet::new();

@@ -582,6 +582,24 @@ fn sim_settings(
     }
 }
 
+/// Settings for the benches that play episodes outside a suite run (`sgnav bench
+/// --gpu-host`, `--episode-speed`): camera, detector, reasoner and step budget from `args`,
+/// nothing saved, and frames on `frame_period`.
+pub fn bench_settings(
+    args: &SimArgs,
+    frame_period: Option<std::time::Duration>,
+) -> anyhow::Result<EpisodeSettings> {
+    let detector = args
+        .detector_profile
+        .config_with(args.detector.as_deref())
+        .map_err(|e| anyhow::anyhow!("detector: {e}"))?;
+    let mut settings = sim_settings(args, &detector, std::path::Path::new(""));
+    settings.out = None;
+    settings.save_maps = None;
+    settings.frame_period = frame_period;
+    Ok(settings)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
