@@ -81,6 +81,14 @@ pub struct BenchArgs {
     pub episode: crate::bench_episode::EpisodeSpeedArgs,
 }
 
+/// `sgnav sim`'s arguments parsed from an argument list, for the benches that play
+/// simulator episodes with the suite's defaults and a few flags of their own.
+#[derive(clap::Parser)]
+pub(crate) struct SimCli {
+    #[command(flatten)]
+    pub sim: sgnav_sim::runner::SimArgs,
+}
+
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Summary {
     pub median: f64,

@@ -32,12 +32,6 @@ pub struct EpisodeSpeedArgs {
     pub episode_speed: usize,
 }
 
-#[derive(clap::Parser)]
-struct SimCli {
-    #[command(flatten)]
-    sim: sgnav_sim::runner::SimArgs,
-}
-
 /// What one pass measured.
 struct Pass {
     episodes: usize,
@@ -63,7 +57,7 @@ pub async fn run(args: &EpisodeSpeedArgs) -> anyhow::Result<()> {
     for (w, h) in [(160u32, 120u32), (640, 480)] {
         let (ws, hs) = (w.to_string(), h.to_string());
         let steps = STEPS.to_string();
-        let cli = SimCli::try_parse_from([
+        let cli = crate::bench::SimCli::try_parse_from([
             "sim",
             "--suite",
             "standard",

@@ -92,12 +92,6 @@ struct Point {
     errors: u32,
 }
 
-#[derive(clap::Parser)]
-struct SimCli {
-    #[command(flatten)]
-    sim: sgnav_sim::runner::SimArgs,
-}
-
 /// One episode per robot, taken across the houses in turn (episode 0 of every house, then
 /// episode 1, ...), so that robots share houses only when there are more robots than houses.
 pub(crate) fn pick_episodes(
@@ -250,7 +244,8 @@ fn print_point(p: &Point) {
 pub async fn run(args: &GpuHostArgs) -> anyhow::Result<()> {
     use clap::Parser;
     let seed = args.gpu_host_seed.to_string();
-    let cli = SimCli::try_parse_from(["sim", "--suite", "standard", "--seed", &seed])?;
+    let cli =
+        crate::bench::SimCli::try_parse_from(["sim", "--suite", "standard", "--seed", &seed])?;
     let (suites, source) = sgnav_sim::runner::prepare_suite(&cli.sim, args.gpu_host_seed).await?;
     println!(
         "Shared GPU host, SIMULATED (vLLM, Llama-3.1-8B on one H100: TTFT/TPOT 14/6.5 ms at 1, \

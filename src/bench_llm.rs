@@ -141,12 +141,6 @@ async fn relation_table(args: &LlmBenchArgs, ep: &EndpointConfig) -> anyhow::Res
     Ok(())
 }
 
-#[derive(clap::Parser)]
-struct SimCli {
-    #[command(flatten)]
-    sim: sgnav_sim::runner::SimArgs,
-}
-
 async fn episodes(args: &LlmBenchArgs, suite: &str, cold: bool) -> anyhow::Result<()> {
     use clap::Parser;
     let out = std::env::temp_dir().join(format!(
@@ -181,7 +175,7 @@ async fn episodes(args: &LlmBenchArgs, suite: &str, cold: bool) -> anyhow::Resul
     if cold {
         argv.push("--server-per-episode");
     }
-    let cli = SimCli::try_parse_from(argv)?;
+    let cli = crate::bench::SimCli::try_parse_from(argv)?;
     println!(
         "\nLLM requests per episode, {}: `sgnav sim --suite {suite} --policies sgnav --reasoner llm --sync-llm --max-steps {max_steps}{}` against {}",
         if cold {
