@@ -26,10 +26,12 @@
 //!   sightings with no miss since the last one; rejected after [`STALE_MISSES`] misses in a
 //!   row. The three share the rule so that they differ only in where they explore.
 //!
-//! All policies also reject a candidate whose approach makes no progress (cause
-//! `unreachable`) and one not seen again within a few steps up close (6, or 12 for
-//! `sgnav`). A
-//! candidate rejected by verification is re-opened when [`REOPEN_VIEWS`] new clear views
+//! All policies also reject a candidate whose approach makes no progress along the planner's
+//! path for [`APPROACH_PATIENCE_STEPS`] steps (cause `unreachable`), and one not seen again
+//! within a few steps up close (6, or 12 for `sgnav`). A believed candidate is stopped at
+//! only from within the navigator's stand-off of it with nothing mapped in between (see
+//! [`Range`]), or from within the stop distance when the stand-off is not reached in
+//! [`CLOSE_PATIENCE_STEPS`] steps. A candidate rejected by verification is re-opened when [`REOPEN_VIEWS`] new clear views
 //! arrive with no miss between them; they become its evidence. Rejections are reported in
 //! the frame's decision with their cause.
 
@@ -48,6 +50,10 @@ const VERIFY_STEPS: u32 = 6;
 const APPROACH_PATIENCE_STEPS: u32 = 40;
 /// An approach counts as progress when it gets this much closer.
 const APPROACH_PROGRESS_M: f32 = 0.05;
+/// Steps a believed candidate, already in sight within the stop distance, is approached
+/// without progress toward the stand-off before the agent stops where it is: about two
+/// half turns, time enough to find the way round a chair leg, not enough to waste.
+const CLOSE_PATIENCE_STEPS: u32 = 12;
 /// A sighting is a new view when the agent moved this far since the last view...
 pub const VIEW_MOVE_M: f32 = 0.2;
 /// ...or turned this much.
@@ -155,6 +161,34 @@ enum State {
         /// Steps spent within stop distance without a new sighting.
         waited_close: Option<u32>,
     },
+}
+
+/// Where the agent stands relative to the pursued candidate, as the navigator measures it
+/// on its map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reach {
+    /// Top-down distance to the candidate's mapped footprint.
+    pub distance_m: f32,
+    pub range: Range,
+    /// What an approach reduces: the planner's path length to the spot it drives to (the
+    /// straight-line distance when no path is known). A path around a wall or a table can
+    /// lengthen the straight line for many steps while it shortens.
+    pub progress_m: f32,
+    /// Within the stop distance by the straight line, whatever is in between.
+    pub within_stop: bool,
+}
+
+/// How near the candidate the agent is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Range {
+    /// Within the stand-off of its footprint, with nothing mapped in between: stop here
+    /// once believed.
+    AtGoal,
+    /// In sight (nothing mapped in between) within the stop distance, beyond the stand-off:
+    /// a believed candidate is approached further, an unbelieved one verified from here.
+    Close,
+    /// Farther, or behind something the map shows.
+    Far,
 }
 
 /// What to do about the pursued candidate this frame.
@@ -395,19 +429,14 @@ impl GoalTracker {
         &mut self.state
     }
 
-    /// Decides about `obj` (the best candidate) at `distance_m` from the agent, stopping
-    /// within `stop_m`. The evidence must already include frame `step`
+    /// Decides about `obj` (the best candidate) where the agent stands (`reach`, measured by
+    /// the navigator). The evidence must already include frame `step`
     /// ([`GoalTracker::observe`]).
-    pub fn assess(
-        &mut self,
-        obj: &GoalObject,
-        distance_m: f32,
-        stop_m: f32,
-        step: u64,
-    ) -> Assessment {
+    pub fn assess(&mut self, obj: &GoalObject, reach: Reach, step: u64) -> Assessment {
         if self.is_rejected(obj.id) {
             return Assessment::GiveUp;
         }
+        let distance_m = reach.distance_m;
         let sgnav = self.p.policy == Policy::Sgnav;
         let believed = self.believed(obj);
         self.reperceived_this_frame |= sgnav && !believed;
@@ -429,7 +458,14 @@ impl GoalTracker {
         else {
             return Assessment::GiveUp;
         };
-        if distance_m <= stop_m {
+        // A believed candidate is driven up to the stand-off; an unbelieved one is looked at
+        // again from wherever it is in sight within the stop distance.
+        let stand_here = match reach.range {
+            Range::AtGoal => true,
+            Range::Close => !believed,
+            Range::Far => false,
+        };
+        if stand_here {
             if believed {
                 return Assessment::Stop {
                     reason: stop_reason,
@@ -456,9 +492,10 @@ impl GoalTracker {
             };
             return Assessment::Verify { summary };
         }
+        let progress_m = reach.progress_m;
         let w = match *approach {
-            Some(w) if distance_m < w.best_m - APPROACH_PROGRESS_M => Watchdog {
-                best_m: distance_m,
+            Some(w) if progress_m < w.best_m - APPROACH_PROGRESS_M => Watchdog {
+                best_m: progress_m,
                 since: 0,
             },
             Some(w) => Watchdog {
@@ -466,11 +503,25 @@ impl GoalTracker {
                 since: w.since + 1,
             },
             None => Watchdog {
-                best_m: distance_m,
+                best_m: progress_m,
                 since: 0,
             },
         };
         *approach = Some(w);
+        if reach.range == Range::Close && w.since > CLOSE_PATIENCE_STEPS {
+            // Believed, in sight within the stop distance, and the stand-off will not come
+            // nearer: this is as close as the agent gets, and close enough.
+            return Assessment::Stop {
+                reason: format!("{stop_reason} (no nearer spot reached)"),
+            };
+        }
+        if w.since > APPROACH_PATIENCE_STEPS && believed && reach.within_stop {
+            // The way to a spot that sees it is blocked, and it is as near by the straight
+            // line as the old rule asked: better a stop here than a real goal given up.
+            return Assessment::Stop {
+                reason: format!("{stop_reason} (no spot in sight of it reached)"),
+            };
+        }
         if w.since > APPROACH_PATIENCE_STEPS {
             self.reject(
                 obj.id,

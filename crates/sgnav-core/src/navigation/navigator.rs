@@ -79,6 +79,13 @@ pub struct MapImage {
 
 /// Margin inside the success distance at which the agent stops, for pose noise.
 const STOP_MARGIN_M: f32 = 0.15;
+/// A believed goal is approached to this fraction of the success distance from its mapped
+/// footprint before the agent stops (it stops farther, up to the stop distance, when no
+/// nearer spot is reached; see the goal tracker). The mapped box of an object is where its
+/// lifted points lie, not where the object is: a sofa's box, say, can stand tens of
+/// centimetres off the real one, and a stop at the very edge of the success distance from
+/// the box then misses the object.
+const STANDOFF_FRACTION: f32 = 0.5;
 /// While approaching a goal, the path end counts as reached only this close.
 const APPROACH_ARRIVED_M: f32 = 0.08;
 

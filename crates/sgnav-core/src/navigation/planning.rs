@@ -124,21 +124,33 @@ pub fn reachable_frontiers(
     out
 }
 
-/// The cell to drive to when approaching `obj`: the reachable cell within `reach_m` of its
-/// footprint that is nearest by path; failing that, the reachable cell nearest the
-/// footprint. `None` when nothing known near it is reachable yet.
+/// Where to drive when approaching an object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ApproachSpot {
+    pub cell: (usize, usize),
+    /// Whether the object's footprint is in [sight](clear_line_to) from it.
+    pub in_sight: bool,
+}
+
+/// The spot to drive to when approaching `obj`: the reachable cell within `reach_m` of its
+/// footprint, in [sight](clear_line_to) of it, that is nearest by path; failing that, the
+/// reachable cell nearest the footprint, in sight of it where one is. `None` when nothing
+/// known near it is reachable yet.
 pub fn approach_cell(
+    grid: &OccupancyGrid,
     field: &DistanceField,
     obj: &GoalObject,
     reach_m: f32,
-    geometry: &GridGeometry,
-) -> Option<(usize, usize)> {
+) -> Option<ApproachSpot> {
+    let geometry = grid.geometry();
     let margin = (reach_m / geometry.cell_m).ceil() as usize + 1;
     let lo = geometry.world_to_cell_f([obj.min_m[0], obj.min_m[1]]);
     let hi = geometry.world_to_cell_f([obj.max_m[0], obj.max_m[1]]);
-    let rect = clamp_rect(lo, hi, margin, geometry);
+    let rect = clamp_rect(lo, hi, margin, &geometry);
     let mut best_in: Option<((usize, usize), f32)> = None;
-    let mut best_near: Option<((usize, usize), f32, f32)> = None;
+    // (cell, in sight, footprint distance, path distance), best first by sight, then
+    // footprint distance, then path.
+    let mut best_near: Option<((usize, usize), bool, f32, f32)> = None;
     for iy in rect.y0..rect.y1 {
         for ix in rect.x0..rect.x1 {
             let Some(g) = field.distance_m(ix, iy) else {
@@ -147,17 +159,69 @@ pub fn approach_cell(
             let c = geometry.cell_center_m(ix, iy);
             let d = obj.footprint_distance_m(c);
             if d <= reach_m {
-                if best_in.is_none_or(|(_, bg)| g < bg) {
+                // The sight test is the dear part: only for cells that would win.
+                if best_in.is_none_or(|(_, bg)| g < bg) && clear_line_to(grid, c, obj) {
                     best_in = Some(((ix, iy), g));
                 }
-            } else if best_near
-                .is_none_or(|(_, bd, bg)| d < bd - 1e-3 || ((d - bd).abs() <= 1e-3 && g < bg))
-            {
-                best_near = Some(((ix, iy), d, g));
+                continue;
+            }
+            let wins = |seen: bool| {
+                best_near.is_none_or(|(_, bs, bd, bg)| {
+                    (seen && !bs)
+                        || (seen == bs && (d < bd - 1e-3 || ((d - bd).abs() <= 1e-3 && g < bg)))
+                })
+            };
+            // Winning as a cell in sight is the weakest test; the sight test only then.
+            if wins(true) {
+                let seen = clear_line_to(grid, c, obj);
+                if wins(seen) {
+                    best_near = Some(((ix, iy), seen, d, g));
+                }
             }
         }
     }
-    best_in.map(|(c, _)| c).or(best_near.map(|(c, _, _)| c))
+    best_in
+        .map(|(cell, _)| ApproachSpot {
+            cell,
+            in_sight: true,
+        })
+        .or(best_near.map(|(cell, in_sight, _, _)| ApproachSpot { cell, in_sight }))
+}
+
+/// Obstacle cells whose centre is within this many cells of a footprint's box are taken to
+/// be the object itself: a cell holding one of the box's points has its centre within
+/// √2/2 of a cell of the box. Kept that tight because a wall the object stands against
+/// lies just beyond it.
+const FOOTPRINT_SLACK_CELLS: f32 = 0.75;
+
+/// Whether the straight segment from `from_m` to the nearest point of `obj`'s footprint
+/// crosses no obstacle cell of the map, other than cells of the object itself (see
+/// [`FOOTPRINT_SLACK_CELLS`]). Unexplored cells do not block: the map says nothing there. The straight-line distance to a footprint says nothing of a wall in between; a stop
+/// beside an object on the far side of a wall, or of a cabinet, is no stop at it.
+pub fn clear_line_to(grid: &OccupancyGrid, from_m: [f32; 2], obj: &GoalObject) -> bool {
+    let to_m = [
+        from_m[0].clamp(obj.min_m[0], obj.max_m[0]),
+        from_m[1].clamp(obj.min_m[1], obj.max_m[1]),
+    ];
+    let length_m = distance_m(from_m, to_m);
+    let step_m = grid.cell_m() * 0.5;
+    let samples = (length_m / step_m).ceil() as usize;
+    let start = grid.world_to_cell(from_m);
+    let slack_m = grid.cell_m() * FOOTPRINT_SLACK_CELLS;
+    (1..=samples).all(|k| {
+        let t = k as f32 / samples as f32;
+        let p = [
+            from_m[0] + t * (to_m[0] - from_m[0]),
+            from_m[1] + t * (to_m[1] - from_m[1]),
+        ];
+        let Some(cell) = grid.world_to_cell(p) else {
+            return true;
+        };
+        if Some(cell) == start || grid.get(cell.0, cell.1) != Some(Cell::Obstacle) {
+            return true;
+        }
+        obj.footprint_distance_m(grid.cell_center_m(cell.0, cell.1)) <= slack_m
+    })
 }
 
 fn clamp_rect(lo: [f32; 2], hi: [f32; 2], margin: usize, g: &GridGeometry) -> CellRect {
@@ -171,3 +235,6 @@ fn clamp_rect(lo: [f32; 2], hi: [f32; 2], margin: usize, g: &GridGeometry) -> Ce
         y1: (hi[1] + m).ceil().clamp(0.0, h) as usize,
     }
 }
+
+#[cfg(test)]
+mod tests;

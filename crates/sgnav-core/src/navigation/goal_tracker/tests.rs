@@ -40,6 +40,24 @@ fn pose(x_m: f32) -> PlanarPose {
     }
 }
 
+/// Where the agent stands at `distance_m` from a candidate in plain sight, as the navigator
+/// would measure it with a 0.5 m stand-off and a 0.85 m stop distance.
+fn reach(distance_m: f32) -> Reach {
+    let range = if distance_m <= 0.5 {
+        Range::AtGoal
+    } else if distance_m <= 0.85 {
+        Range::Close
+    } else {
+        Range::Far
+    };
+    Reach {
+        distance_m,
+        range,
+        progress_m: distance_m,
+        within_stop: distance_m <= 0.85,
+    }
+}
+
 struct Script {
     t: GoalTracker,
     step: u64,
@@ -69,7 +87,7 @@ impl Script {
         self.t.candidates = vec![o.clone()];
         self.t.note_visibility(step, |_| visible);
         self.t.observe(step, pose(x_m), &[]);
-        self.t.assess(&o, distance_m, 0.85, step)
+        self.t.assess(&o, reach(distance_m), step)
     }
 }
 
@@ -264,7 +282,7 @@ fn a_goal_seen_clearly_from_five_views_is_believed_whatever_the_context() {
         t.candidates = vec![o.clone()];
         t.note_visibility(step, |_| true);
         t.observe(step, pose(step as f32 * 0.25), &scores);
-        outcomes.push(t.assess(&o, 0.5, 0.85, step));
+        outcomes.push(t.assess(&o, reach(0.5), step));
     }
     assert!(
         outcomes[..4]
@@ -307,4 +325,109 @@ fn a_rejected_candidate_seen_clearly_again_is_reopened() {
         s.frame(true, 0.9, true, 2.25, 0.5),
         Assessment::Stop { .. }
     ));
+}
+
+#[test]
+fn a_believed_candidate_within_the_stop_distance_is_approached_to_the_standoff() {
+    let mut s = Script::new(Policy::Fbe);
+    s.frame(true, 0.9, true, 0.0, 3.0);
+    s.frame(true, 0.9, true, 0.25, 2.0);
+    // Believed, in sight at 0.8 m: drive on rather than stop at the edge.
+    assert_eq!(s.frame(true, 0.9, true, 0.5, 0.8), Assessment::Approach);
+    assert!(matches!(
+        s.frame(true, 0.9, true, 0.75, 0.45),
+        Assessment::Stop { .. }
+    ));
+}
+
+#[test]
+fn a_believed_candidate_whose_standoff_is_out_of_reach_is_stopped_at_from_close() {
+    let mut s = Script::new(Policy::Fbe);
+    s.frame(true, 0.9, true, 0.0, 3.0);
+    s.frame(true, 0.9, true, 0.0, 2.0);
+    let mut outcomes = Vec::new();
+    for _ in 0..=CLOSE_PATIENCE_STEPS + 1 {
+        outcomes.push(s.frame(true, 0.9, true, 0.5, 0.8));
+    }
+    let last = outcomes.pop();
+    assert!(
+        outcomes.iter().all(|a| *a == Assessment::Approach),
+        "{outcomes:?}"
+    );
+    assert!(
+        matches!(&last, Some(Assessment::Stop { reason }) if reason.contains("no nearer spot")),
+        "{last:?}"
+    );
+    assert!(s.t.take_rejections().is_empty());
+}
+
+#[test]
+fn an_approach_that_shortens_its_path_is_progress_even_as_the_straight_line_grows() {
+    let mut t = GoalTracker::new(params(Policy::Fbe), "bed".into());
+    let mut outcomes = Vec::new();
+    // Round a wall: 60 steps with the straight line growing from 2 m to 5 m while the
+    // planner's path falls from 12 m to 6 m.
+    for step in 1..=60u64 {
+        let o = bed(1, Some(step), 0.9);
+        t.candidates = vec![o.clone()];
+        t.note_visibility(step, |_| false);
+        t.observe(step, pose(0.0), &[]);
+        let k = step as f32;
+        let r = Reach {
+            distance_m: 2.0 + k * 0.05,
+            range: Range::Far,
+            progress_m: 12.0 - k * 0.1,
+            within_stop: false,
+        };
+        outcomes.push(t.assess(&o, r, step));
+    }
+    assert!(
+        outcomes.iter().all(|a| *a == Assessment::Approach),
+        "{outcomes:?}"
+    );
+    // The same approach with a path that stops shrinking is given up.
+    for step in 61..=61 + u64::from(APPROACH_PATIENCE_STEPS) {
+        let o = bed(1, Some(step), 0.9);
+        t.candidates = vec![o.clone()];
+        t.observe(step, pose(0.0), &[]);
+        let r = Reach {
+            distance_m: 5.0,
+            range: Range::Far,
+            progress_m: 6.0,
+            within_stop: false,
+        };
+        outcomes.push(t.assess(&o, r, step));
+    }
+    assert_eq!(outcomes.last(), Some(&Assessment::GiveUp));
+    let r = t.take_rejections();
+    assert_eq!(r.len(), 1);
+    assert_eq!(r[0].cause, RejectionCause::Unreachable);
+}
+
+#[test]
+fn a_believed_candidate_behind_something_is_stopped_at_when_no_spot_in_sight_is_reached() {
+    let mut s = Script::new(Policy::Fbe);
+    s.frame(true, 0.9, true, 0.0, 3.0);
+    s.frame(true, 0.9, true, 0.0, 2.0);
+    let mut outcomes = Vec::new();
+    for step in 0..=APPROACH_PATIENCE_STEPS {
+        s.step += 1;
+        let o = bed(1, Some(s.step), 0.9);
+        s.t.candidates = vec![o.clone()];
+        s.t.note_visibility(s.step, |_| true);
+        s.t.observe(s.step, pose(0.5), &[]);
+        let r = Reach {
+            distance_m: 0.7,
+            range: Range::Far,
+            progress_m: 3.0,
+            within_stop: true,
+        };
+        outcomes.push((step, s.t.assess(&o, r, s.step)));
+    }
+    let (_, last) = outcomes.pop().unwrap();
+    assert!(outcomes.iter().all(|(_, a)| *a == Assessment::Approach));
+    assert!(
+        matches!(&last, Assessment::Stop { reason } if reason.contains("no spot in sight")),
+        "{last:?}"
+    );
 }

@@ -1,7 +1,7 @@
 //! How the navigator turns the state after a frame into a decision: stop when done,
 //! approach and verify a goal candidate, or explore the frontier its policy picks.
 
-use super::{APPROACH_ARRIVED_M, Navigator, STOP_MARGIN_M};
+use super::{APPROACH_ARRIVED_M, Navigator, STANDOFF_FRACTION, STOP_MARGIN_M};
 use crate::geom::{PlanarPose, wrap_angle_rad};
 use crate::graph::OnlineGraph;
 use crate::mapping;
@@ -11,8 +11,10 @@ use crate::navigation::decision::{
 };
 use crate::navigation::explainer::explain_frontier;
 use crate::navigation::frontier_select::{TARGET_PATIENCE_STEPS, TARGET_REACHED_M};
-use crate::navigation::goal_tracker::Assessment;
-use crate::navigation::planning::{FrontierRoom, PlanningMask, approach_cell, reachable_frontiers};
+use crate::navigation::goal_tracker::{Assessment, Range, Reach};
+use crate::navigation::planning::{
+    FrontierRoom, PlanningMask, approach_cell, clear_line_to, reachable_frontiers,
+};
 use crate::navigation::policy::Policy;
 use crate::reasoning::Reasoner;
 
@@ -87,7 +89,41 @@ impl Navigator {
         let dist_m = obj.footprint_distance_m(pose.xy_m);
         let stop_m =
             (self.p.success_distance_m - STOP_MARGIN_M).max(self.p.success_distance_m * 0.5);
-        let assessment = self.goals.assess(&obj, dist_m, stop_m, self.step);
+        let standoff_m = (self.p.success_distance_m * STANDOFF_FRACTION).min(stop_m);
+        let grid = self.mapper.grid()?;
+        let in_sight = clear_line_to(grid, pose.xy_m, &obj);
+        // The route to the stand-off, planned unless the agent stands there already: its
+        // length, whether its end sees the object, and the path.
+        let route = if in_sight && dist_m <= standoff_m {
+            None
+        } else {
+            let source = grid.world_to_cell(pose.xy_m)?;
+            let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
+            let field = self.fmm.compute(&mask, source, None).ok()?;
+            approach_cell(grid, field, &obj, standoff_m * 0.9).and_then(|spot| {
+                let (ix, iy) = spot.cell;
+                let path =
+                    mapping::plan_path(field, spot.cell, mapping::DEFAULT_WAYPOINT_SPACING_M)?;
+                Some((field.distance_m(ix, iy)?, spot.in_sight, path))
+            })
+        };
+        // Where no reachable spot sees the object (it stands on or behind furniture the map
+        // cannot tell from a wall), the straight line is all there is to go by.
+        let sight_matters = route.as_ref().is_none_or(|(_, seen, _)| *seen);
+        let range = if in_sight && dist_m <= standoff_m {
+            Range::AtGoal
+        } else if dist_m <= stop_m && (in_sight || !sight_matters) {
+            Range::Close
+        } else {
+            Range::Far
+        };
+        let reach = Reach {
+            distance_m: dist_m,
+            range,
+            progress_m: route.as_ref().map_or(dist_m, |(d, _, _)| *d),
+            within_stop: dist_m <= stop_m,
+        };
+        let assessment = self.goals.assess(&obj, reach, self.step);
         let target = Target {
             kind: TargetKind::Object,
             frontier_id: None,
@@ -120,14 +156,8 @@ impl Navigator {
                 Some(decision(action, Mode::Verify, target, Vec::new(), summary))
             }
             Assessment::Approach => {
+                let (_, _, path) = route?;
                 let grid = self.mapper.grid()?;
-                let geometry = grid.geometry();
-                let source = grid.world_to_cell(pose.xy_m)?;
-                let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
-                let field = self.fmm.compute(&mask, source, None).ok()?;
-                let goal_cell = approach_cell(field, &obj, stop_m * 0.9, &geometry)?;
-                let path =
-                    mapping::plan_path(field, goal_cell, mapping::DEFAULT_WAYPOINT_SPACING_M)?;
                 // The stop test above decides arrival; the path end only says where to go.
                 let action = controller::follow(
                     Some(grid),
