@@ -5,8 +5,8 @@
 //!
 //! The changes held are capped (`history.graph_changes`, counted in nodes and edges);
 //! beyond the cap the oldest change set is folded into the base, so the oldest versions
-//! stop being reachable first. Nodes keep the order in which they first appeared, edges
-//! too.
+//! stop being reachable first. A rebuilt version lists nodes and edges in the order the
+//! version had (a change records the order where applying it would not give it).
 
 use sgnav_client::wire::{EdgeKind, GraphEdge, GraphNode, SceneGraph};
 use std::collections::{HashMap, HashSet, VecDeque};
@@ -33,6 +33,33 @@ struct Delta {
     removed_nodes: Vec<String>,
     edges: Vec<GraphEdge>,
     removed_edges: Vec<EdgeKey>,
+    /// The new version's node ids in its order, kept only where applying the change keeps
+    /// nodes in an order the new version does not have (a view may list a node that
+    /// appeared later ahead of older ones).
+    node_order: Option<Vec<String>>,
+    /// The same for edges.
+    edge_order: Option<Vec<EdgeKey>>,
+}
+
+/// `new_ids` when the order that applying a change produces (the ids of `old_ids` still
+/// present, in their order, then the new ones in `new_ids`' order) differs from it.
+fn order_if_changed<K: Clone + Eq + std::hash::Hash>(
+    old_ids: &[K],
+    new_ids: &[K],
+) -> Option<Vec<K>> {
+    let now: HashSet<&K> = new_ids.iter().collect();
+    let before: HashSet<&K> = old_ids.iter().collect();
+    let applied = old_ids
+        .iter()
+        .filter(|k| now.contains(k))
+        .chain(new_ids.iter().filter(|k| !before.contains(k)));
+    (!applied.eq(new_ids.iter())).then(|| new_ids.to_vec())
+}
+
+/// Puts `items` in the order of `order` (every item's key is in it).
+fn reorder<T, K: Eq + std::hash::Hash>(items: &mut [T], order: &[K], key_of: impl Fn(&T) -> K) {
+    let rank: HashMap<&K, usize> = order.iter().enumerate().map(|(i, k)| (k, i)).collect();
+    items.sort_by_cached_key(|t| rank.get(&key_of(t)).copied().unwrap_or(usize::MAX));
 }
 
 impl Delta {
@@ -43,8 +70,14 @@ impl Delta {
         let edges_before: HashMap<EdgeKey, &GraphEdge> =
             old.edges.iter().map(|e| (key(e), e)).collect();
         let edges_now: HashSet<EdgeKey> = new.edges.iter().map(key).collect();
+        let old_ids: Vec<String> = old.nodes.iter().map(|n| n.id.clone()).collect();
+        let new_ids: Vec<String> = new.nodes.iter().map(|n| n.id.clone()).collect();
+        let old_keys: Vec<EdgeKey> = old.edges.iter().map(key).collect();
+        let new_keys: Vec<EdgeKey> = new.edges.iter().map(key).collect();
         Self {
             version: new.version,
+            node_order: order_if_changed(&old_ids, &new_ids),
+            edge_order: order_if_changed(&old_keys, &new_keys),
             nodes: new
                 .nodes
                 .iter()
@@ -78,6 +111,8 @@ impl Delta {
             + self.removed_nodes.len()
             + self.edges.len()
             + self.removed_edges.len()
+            + self.node_order.as_ref().map_or(0, Vec::len)
+            + self.edge_order.as_ref().map_or(0, Vec::len)
     }
 
     fn apply(&self, g: &mut SceneGraph) {
@@ -113,6 +148,12 @@ impl Delta {
                 Some(slot) => *slot = e.clone(),
                 None => g.edges.push(e.clone()),
             }
+        }
+        if let Some(order) = &self.node_order {
+            reorder(&mut g.nodes, order, |n| n.id.clone());
+        }
+        if let Some(order) = &self.edge_order {
+            reorder(&mut g.edges, order, key);
         }
     }
 }
@@ -272,6 +313,29 @@ mod tests {
         }
         assert_eq!(log.at(99).map(|g| g.version), Some(5));
         assert_eq!(log.newest().version, 5);
+    }
+
+    #[test]
+    fn a_version_that_lists_a_newer_node_first_is_rebuilt_in_its_order() {
+        // A room seen first, then an object the view lists ahead of it (as the live graph
+        // lists objects before rooms), then a third version holding both unchanged.
+        let all = [
+            graph(1, vec![node("room-1", 0.9)], vec![]),
+            graph(2, vec![node("obj-1", 0.8), node("room-1", 0.9)], vec![]),
+            graph(3, vec![node("obj-1", 0.8), node("room-1", 0.95)], vec![]),
+        ];
+        let mut log = GraphLog::new(all[0].clone(), 1000);
+        for g in &all[1..] {
+            log.push(g.clone());
+        }
+        for g in &all {
+            assert_eq!(
+                log.at(g.version).as_deref(),
+                Some(g.as_ref()),
+                "version {}",
+                g.version
+            );
+        }
     }
 
     #[test]
