@@ -296,14 +296,13 @@ mod tests {
         ]
     }
 
-    #[test]
-    fn every_version_is_rebuilt_exactly() {
-        let all = versions();
+    /// A log of `all` (oldest first), after checking that it rebuilds every one exactly.
+    fn log_of(all: &[Arc<SceneGraph>]) -> GraphLog {
         let mut log = GraphLog::new(all[0].clone(), 1000);
         for g in &all[1..] {
             log.push(g.clone());
         }
-        for g in &all {
+        for g in all {
             assert_eq!(
                 log.at(g.version).as_deref(),
                 Some(g.as_ref()),
@@ -311,6 +310,13 @@ mod tests {
                 g.version
             );
         }
+        log
+    }
+
+    #[test]
+    fn every_version_is_rebuilt_exactly() {
+        let all = versions();
+        let log = log_of(&all);
         assert_eq!(log.at(99).map(|g| g.version), Some(5));
         assert_eq!(log.newest().version, 5);
     }
@@ -324,18 +330,7 @@ mod tests {
             graph(2, vec![node("obj-1", 0.8), node("room-1", 0.9)], vec![]),
             graph(3, vec![node("obj-1", 0.8), node("room-1", 0.95)], vec![]),
         ];
-        let mut log = GraphLog::new(all[0].clone(), 1000);
-        for g in &all[1..] {
-            log.push(g.clone());
-        }
-        for g in &all {
-            assert_eq!(
-                log.at(g.version).as_deref(),
-                Some(g.as_ref()),
-                "version {}",
-                g.version
-            );
-        }
+        log_of(&all);
     }
 
     #[test]
