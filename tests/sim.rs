@@ -108,10 +108,22 @@ fn smoke_suite_runs_and_reports() {
 
 #[test]
 fn same_seed_same_results_over_http_and_grpc() {
-    let (_, a) = run_smoke("det-a", &["--policies", "fbe", "--seed", "5"]);
-    let (_, b) = run_smoke(
+    let (out_a, a) = run_smoke(
+        "det-a",
+        &["--policies", "fbe", "--seed", "5", "--save-maps", "house"],
+    );
+    let (out_b, b) = run_smoke(
         "det-b",
-        &["--policies", "fbe", "--seed", "5", "--concurrency", "1"],
+        &[
+            "--policies",
+            "fbe",
+            "--seed",
+            "5",
+            "--concurrency",
+            "1",
+            "--save-maps",
+            "house",
+        ],
     );
     let (_, c) = run_smoke(
         "det-c",
@@ -130,6 +142,51 @@ fn same_seed_same_results_over_http_and_grpc() {
         serde_json::to_string(&a["aggregates"]).expect("json"),
         serde_json::to_string(&b["aggregates"]).expect("json")
     );
+    // The decision traces of saved episodes: one line per frame sent, the last one the
+    // stop when the episode ended with one, the same at any concurrency.
+    let traces = |out: &PathBuf| -> std::collections::BTreeMap<String, String> {
+        std::fs::read_dir(out.join("traces"))
+            .expect("traces")
+            .map(|e| {
+                let path = e.expect("entry").path();
+                let name = path
+                    .file_name()
+                    .expect("name")
+                    .to_string_lossy()
+                    .into_owned();
+                (name, std::fs::read_to_string(&path).expect("trace"))
+            })
+            .collect()
+    };
+    let (ta, tb) = (traces(&out_a), traces(&out_b));
+    assert_eq!(ta, tb, "concurrency does not change the traces");
+    let episodes = a["episodes"].as_array().expect("episodes");
+    assert_eq!(ta.len(), episodes.len());
+    for e in episodes {
+        let name = format!("fbe_{}.jsonl", e["id"].as_str().expect("id"));
+        let lines: Vec<Value> = ta[&name]
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("a JSON line"))
+            .collect();
+        assert_eq!(Some(lines.len() as u64), e["steps"].as_u64(), "{name}");
+        let last = lines.last().expect("a frame");
+        assert_eq!(
+            last["action"] == "stop",
+            e["stop_called"] == true,
+            "{name}: {last}"
+        );
+        assert_eq!(lines[0]["xy_m"], e["start_xy_m"], "{name}");
+    }
+    // One episode played on its own is the episode of the full run.
+    let last = episodes.last().expect("an episode");
+    let id = last["id"].as_str().expect("id");
+    let (_, e) = run_smoke(
+        "det-e",
+        &["--policies", "fbe", "--seed", "5", "--episode-prefix", id],
+    );
+    assert_eq!(e["episodes"].as_array().map(Vec::len), Some(1));
+    assert_eq!(&e["episodes"][0], last, "the same episode, played alone");
+    assert_eq!(e["config"]["episode_prefix"], id);
     let (_, d) = run_smoke("det-d", &["--policies", "fbe", "--seed", "6"]);
     assert_ne!(
         a["episodes"], d["episodes"],

@@ -165,6 +165,33 @@ impl Outcome {
     }
 }
 
+/// One line of an episode's decision trace (`traces/*.jsonl` of `--save-maps`): the pose
+/// the frame was taken at and what the service answered, with no wall time, so that a seed
+/// reproduces it byte for byte.
+fn trace_line(step: u32, agent: Agent, a: &Answer) -> String {
+    let rejections: Vec<serde_json::Value> = a
+        .rejections
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "label": r.label, "position_m": r.position, "cause": r.cause, "reason": r.reason,
+            })
+        })
+        .collect();
+    let line = serde_json::json!({
+        "step": step,
+        "xy_m": agent.xy,
+        "yaw_rad": agent.yaw,
+        "action": a.action,
+        "mode": a.mode,
+        "target_kind": a.target_kind,
+        "target_position_m": a.target_position,
+        "summary": a.summary,
+        "rejections": rejections,
+    });
+    format!("{line}\n")
+}
+
 /// Scores an outcome against the ground truth.
 pub fn finish(
     env: &HouseEnv,
@@ -262,6 +289,11 @@ pub(crate) async fn run_episode_with(
     let mut detector = NoisyDetector::new(sim.detector.clone(), ep.seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(ep.seed ^ 0x005e_ed0f_de97);
     let mut next_send = tokio::time::Instant::now();
+    let mut trace = sim
+        .save_maps
+        .as_deref()
+        .filter(|prefix| ep.id.starts_with(prefix))
+        .map(|_| Vec::new());
     for seq in 1..=u64::from(sim.max_steps) {
         let (e, s, agent, goal) = (env.clone(), sim.clone(), o.agent, ep.goal.clone());
         let (frame, truth, d, r) = tokio::task::spawn_blocking(move || {
@@ -299,6 +331,9 @@ pub(crate) async fn run_episode_with(
                     .unwrap_or(false),
             });
         }
+        if let Some(lines) = &mut trace {
+            lines.push(trace_line(step, o.agent, &answer));
+        }
         if answer.action == "stop" {
             o.stop_called = true;
             o.end_reason = answer.summary.clone();
@@ -324,6 +359,14 @@ pub(crate) async fn run_episode_with(
                 dir.join("service_maps")
                     .join(format!("{policy}_{}.png", ep.id)),
                 png,
+            );
+        }
+        if let Some(lines) = &trace {
+            // Like the map: a trace that cannot be written costs only itself.
+            let _ = std::fs::create_dir_all(dir.join("traces"));
+            let _ = std::fs::write(
+                dir.join("traces").join(format!("{policy}_{}.jsonl", ep.id)),
+                lines.concat(),
             );
         }
     }

@@ -100,10 +100,14 @@ pub struct SimArgs {
     /// with `fbe` and score the service's scene graph against the house's objects.
     #[arg(long)]
     pub graph_eval: bool,
-    /// Save the service's final map (map.png), and draw the top-down SVG, of every episode
-    /// whose id starts with this prefix.
+    /// Save the service's final map (map.png), draw the top-down SVG, and write the decision
+    /// trace (`traces/<policy>_<id>.jsonl`), of every episode whose id starts with this prefix.
     #[arg(long)]
     pub save_maps: Option<String>,
+    /// Play only the episodes whose id starts with this prefix (e.g. `house_3-07`), each
+    /// drawn exactly as in the full run, so one episode of a run can be replayed on its own.
+    #[arg(long)]
+    pub episode_prefix: Option<String>,
     /// Write the houses used to this scene file.
     #[arg(long)]
     pub export_scenes: Option<PathBuf>,
@@ -164,6 +168,9 @@ pub struct RunConfig {
     pub reasoner: String,
     #[serde(default)]
     pub sync_llm: bool,
+    /// `--episode-prefix`: only these episodes were played.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episode_prefix: Option<String>,
 }
 
 fn default_reasoner() -> String {
@@ -395,7 +402,18 @@ pub async fn run(args: SimArgs, launcher: Option<Launcher>) -> anyhow::Result<()
     let mut last_summary = String::new();
     for &seed in &seeds {
         let seed_started = Instant::now();
-        let (envs, scene_source) = prepare(&args, seed).await?;
+        let (mut envs, scene_source) = prepare(&args, seed).await?;
+        if let Some(prefix) = &args.episode_prefix {
+            for (_, eps) in &mut envs {
+                eps.retain(|e| e.id.starts_with(prefix.as_str()));
+            }
+            envs.retain(|(_, eps)| !eps.is_empty());
+            if envs.is_empty() {
+                anyhow::bail!(
+                    "--episode-prefix {prefix:?}: no episode of seed {seed} has such an id"
+                );
+            }
+        }
         let out = if seeds.len() > 1 {
             args.out.join(format!("seed_{seed}"))
         } else {
@@ -420,6 +438,7 @@ pub async fn run(args: SimArgs, launcher: Option<Launcher>) -> anyhow::Result<()
             depth_noise_sigma_m_per_m: args.depth_noise,
             reasoner: args.reasoner.clone(),
             sync_llm: args.sync_llm,
+            episode_prefix: args.episode_prefix.clone(),
         };
         if !args.quiet {
             eprintln!(

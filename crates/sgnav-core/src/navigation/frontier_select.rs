@@ -17,7 +17,9 @@
 //! paper's pure P_fro ranking. Frontiers nearer than the minimum distance are used only when nothing
 //! else is left, and a chosen frontier is kept while it still exists and is not reached,
 //! so the agent does not dither between two, unless the agent has not come nearer to it for
-//! [`TARGET_PATIENCE_STEPS`] choices.
+//! [`TARGET_PATIENCE_STEPS`] choices. A frontier still there once the agent has arrived at
+//! it ranks after all others from then on (cells within [`REVISIT_RADIUS_M`] of the arrival),
+//! for every policy: arriving did not reveal it, so going back would not either.
 
 use super::planning::{BLACKLIST_RADIUS_M, Candidate, FrontierRoom};
 use super::policy::Policy;
@@ -40,6 +42,14 @@ const SAME_TARGET_M: f32 = 0.5;
 pub const TARGET_PATIENCE_STEPS: u32 = 60;
 /// Progress that resets the patience count.
 pub const TARGET_PROGRESS_M: f32 = 0.25;
+
+/// Frontier cells this close to a spot where the agent arrived at a target that was still a
+/// frontier after the arrival rank after every other frontier. Standing on a frontier does
+/// not always reveal it: a level camera sees no floor near its feet (within 1.4 m for the
+/// simulator's), and space under or behind furniture stays unknown from every spot, so such
+/// a frontier would draw the agent back each time it ranked first from afar, and two of
+/// them make it shuttle between them until the budget runs out.
+pub const REVISIT_RADIUS_M: f32 = 1.0;
 
 /// The frontier being driven to.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -80,6 +90,10 @@ pub struct FrontierSelector {
     target: Option<FrontierTarget>,
     /// Targets given up (no path, or stuck on the way); frontier cells near them are skipped.
     blacklist: Vec<[f32; 2]>,
+    /// Targets arrived at that were still frontiers after the arrival (see
+    /// [`REVISIT_RADIUS_M`]).
+    #[serde(default)]
+    arrived_unrevealed: Vec<[f32; 2]>,
 }
 
 /// Serde for the selector's generator as its exact position: the 32-byte seed, the stream
@@ -119,6 +133,7 @@ impl FrontierSelector {
             rng: ChaCha8Rng::seed_from_u64(seed),
             target: None,
             blacklist: Vec::new(),
+            arrived_unrevealed: Vec::new(),
         }
     }
 
@@ -140,6 +155,18 @@ impl FrontierSelector {
 
     pub fn blacklist(&self) -> &[[f32; 2]] {
         &self.blacklist
+    }
+
+    /// Spots where the agent arrived at a frontier target that was still there afterwards.
+    pub fn arrived_unrevealed(&self) -> &[[f32; 2]] {
+        &self.arrived_unrevealed
+    }
+
+    /// Whether `c` lies beside a spot arrived at without revealing the frontier there.
+    fn near_arrival(&self, c: &Candidate) -> bool {
+        self.arrived_unrevealed
+            .iter()
+            .any(|p| distance_m(c.cell_m, *p) <= REVISIT_RADIUS_M)
     }
 
     /// Gives up the current target (the agent got stuck on the way to it).
@@ -209,7 +236,7 @@ impl FrontierSelector {
         agent_xy_m: [f32; 2],
         scores: &[SubgraphScore],
     ) -> Option<(Candidate, String)> {
-        let kept = self.target.as_ref().and_then(|t| {
+        let still_there = self.target.as_ref().and_then(|t| {
             candidates
                 .iter()
                 .filter(|c| {
@@ -219,9 +246,15 @@ impl FrontierSelector {
                 .min_by(|a, b| {
                     distance_m(a.cell_m, t.point_m).total_cmp(&distance_m(b.cell_m, t.point_m))
                 })
-                .filter(|c| distance_m(c.cell_m, agent_xy_m) > TARGET_REACHED_M)
-                .cloned()
         });
+        let kept = match still_there {
+            Some(c) if distance_m(c.cell_m, agent_xy_m) <= TARGET_REACHED_M => {
+                // Arrived, and the frontier is still there.
+                self.arrived_unrevealed.push(c.cell_m);
+                None
+            }
+            other => other.cloned(),
+        };
         let progress = match (&kept, &self.target) {
             (Some(c), Some(t)) => Some(t.progress(c.distance_m)),
             _ => None,
@@ -241,15 +274,19 @@ impl FrontierSelector {
         let chosen = match kept {
             Some(c) => c,
             None => {
-                let far: Vec<&Candidate> = candidates
+                // In order of preference: far enough and not beside an unrevealing arrival;
+                // not beside one; any.
+                let far = |c: &Candidate| c.distance_m >= self.min_frontier_distance_m;
+                let tiers: [&dyn Fn(&Candidate) -> bool; 3] = [
+                    &|c| fresh(c) && far(c) && !self.near_arrival(c),
+                    &|c| fresh(c) && !self.near_arrival(c),
+                    &|c| fresh(c),
+                ];
+                let pool: Vec<&Candidate> = tiers
                     .iter()
-                    .filter(|c| fresh(c) && c.distance_m >= self.min_frontier_distance_m)
-                    .collect();
-                let pool: Vec<&Candidate> = if far.is_empty() {
-                    candidates.iter().filter(|c| fresh(c)).collect()
-                } else {
-                    far
-                };
+                    .map(|keep| candidates.iter().filter(|c| keep(c)).collect::<Vec<_>>())
+                    .find(|p| !p.is_empty())
+                    .unwrap_or_default();
                 let scene_graph = self.uses_scores(scores);
                 let pick = match self.policy {
                     Policy::RandomFrontier => {
@@ -404,6 +441,35 @@ mod tests {
         s.give_up_target();
         assert_eq!(s.blacklist().len(), 1);
         assert!(s.target().is_none());
+    }
+
+    #[test]
+    fn a_frontier_still_there_after_arriving_ranks_after_the_others() {
+        let pick = |s: &mut FrontierSelector, cs: &[Candidate], at: [f32; 2]| {
+            s.choose(cs, at, &[]).map(|(c, _)| c.id)
+        };
+        let near = |d: f32| cand(0, 2.0, d);
+        let far = |d: f32| cand(1, -6.0, d);
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0, 0.0);
+        assert_eq!(pick(&mut s, &[near(2.0), far(6.0)], [0.0, 0.0]), Some(0));
+        // Arrived beside it and it is still a frontier: the other is chosen.
+        assert_eq!(pick(&mut s, &[near(0.1), far(8.0)], [1.9, 0.0]), Some(1));
+        assert_eq!(s.arrived_unrevealed(), &[[2.0, 0.0]]);
+        // With no target kept, the unrevealed one is nearest but ranks after the other;
+        // once the other is gone it is all there is.
+        let mut fresh = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0, 0.0);
+        fresh.arrived_unrevealed = s.arrived_unrevealed.clone();
+        assert_eq!(
+            pick(&mut fresh, &[near(2.0), far(6.0)], [0.0, 0.0]),
+            Some(1)
+        );
+        fresh.target = None;
+        assert_eq!(pick(&mut fresh, &[near(2.0)], [0.0, 0.0]), Some(0));
+        // A frontier that vanished on arrival leaves nothing behind.
+        let mut s = FrontierSelector::new(Policy::Fbe, 0, 0.0, 0.0, 0.0);
+        assert_eq!(pick(&mut s, &[near(2.0), far(6.0)], [0.0, 0.0]), Some(0));
+        assert_eq!(pick(&mut s, &[far(8.0)], [1.9, 0.0]), Some(1));
+        assert!(s.arrived_unrevealed().is_empty());
     }
 
     #[test]

@@ -27,7 +27,9 @@
 //!   row. The three share the rule so that they differ only in where they explore.
 //!
 //! All policies also reject a candidate whose approach makes no progress along the planner's
-//! path for [`APPROACH_PATIENCE_STEPS`] steps (cause `unreachable`), and one not seen again
+//! path for [`APPROACH_PATIENCE_STEPS`] steps (cause `unreachable`; steps while no path near
+//! it is known do not count), re-open it when a later path to it is [`REOPEN_NEARER_M`]
+//! shorter than any the approach had found, and reject one not seen again
 //! within a few steps up close (6, or 12 for `sgnav`). A believed candidate is stopped at
 //! only from within the navigator's stand-off of it with nothing mapped in between (see
 //! [`Range`]), or from within the stop distance when the stand-off is not reached in
@@ -68,6 +70,10 @@ pub const CLEAR_VIEWS: u32 = 5;
 pub const STALE_MISSES: u32 = 3;
 /// New clear views, without a miss, that re-open a candidate rejected by verification.
 pub const REOPEN_VIEWS: u32 = 3;
+/// How much shorter than its approach ever had a path must be to re-open a candidate given
+/// up as unreachable: a few forward steps, so that the same blocked approach is not tried
+/// again from where it was given up.
+pub const REOPEN_NEARER_M: f32 = 1.0;
 /// Candidates whose footprints are this close may be one object the graph split.
 pub const SAME_OBJECT_GAP_M: f32 = 0.5;
 /// The context support of a subgraph the reasoner knows nothing about (a 3 m distance).
@@ -132,10 +138,13 @@ impl Evidence {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Status {
     Open,
-    /// Given up; `since` gathers the evidence that may re-open it.
+    /// Given up; `since` gathers the evidence that may re-open it, and `best_path_m` is the
+    /// shortest path to it the approach had found (cause `unreachable`), which a later
+    /// position must beat to re-open it.
     Rejected {
         cause: RejectionCause,
         since: Evidence,
+        best_path_m: Option<f32>,
     },
 }
 
@@ -145,10 +154,11 @@ struct Track {
     status: Status,
 }
 
-/// Approach progress: the best distance so far and the steps since it improved.
+/// Approach progress: the shortest path so far (none before a path is known) and the steps
+/// since it improved.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Watchdog {
-    best_m: f32,
+    best_m: Option<f32>,
     since: u32,
 }
 
@@ -170,10 +180,12 @@ pub struct Reach {
     /// Top-down distance to the candidate's mapped footprint.
     pub distance_m: f32,
     pub range: Range,
-    /// What an approach reduces: the planner's path length to the spot it drives to (the
-    /// straight-line distance when no path is known). A path around a wall or a table can
-    /// lengthen the straight line for many steps while it shortens.
-    pub progress_m: f32,
+    /// What an approach reduces: the planner's path length to the spot it drives to; `None`
+    /// while nothing near the candidate is reachable on the map yet (the agent explores
+    /// meanwhile, and those steps do not count against the approach). A path around a wall
+    /// or a table can lengthen the straight line for many steps while it shortens, so the
+    /// straight line is never the measure.
+    pub progress_m: Option<f32>,
     /// Within the stop distance by the straight line, whatever is in between.
     pub within_stop: bool,
 }
@@ -289,6 +301,45 @@ impl GoalTracker {
         best_candidate(&self.candidates, &self.rejected_ids(), xy)
     }
 
+    /// Candidates given up as unreachable, with the shortest path their approach had found
+    /// (`None`: it never found one), for [`GoalTracker::reopen_nearer`].
+    pub fn unreachable(&self) -> Vec<(GoalObject, Option<f32>)> {
+        self.candidates
+            .iter()
+            .filter_map(|o| match self.tracks.get(&o.id).map(|t| &t.status) {
+                Some(Status::Rejected {
+                    cause: RejectionCause::Unreachable,
+                    best_path_m,
+                    ..
+                }) => Some((o.clone(), *best_path_m)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Re-opens candidate `id`, given up as unreachable, when the agent now has a path of
+    /// `path_m` to a spot in sight of it that is [`REOPEN_NEARER_M`] shorter than any its
+    /// approach had found (any path, when it had found none): the map has opened a way the
+    /// agent did not have. Its evidence is kept. Whether it was re-opened.
+    pub fn reopen_nearer(&mut self, id: u32, path_m: f32) -> bool {
+        let Some(track) = self.tracks.get_mut(&id) else {
+            return false;
+        };
+        let Status::Rejected {
+            cause: RejectionCause::Unreachable,
+            best_path_m,
+            ..
+        } = track.status
+        else {
+            return false;
+        };
+        if best_path_m.is_some_and(|best| path_m > best - REOPEN_NEARER_M) {
+            return false;
+        }
+        track.status = Status::Open;
+        true
+    }
+
     /// Rejections of the frame being decided, taken for its decision.
     pub fn take_rejections(&mut self) -> Vec<GoalRejection> {
         std::mem::take(&mut self.rejected_this_frame)
@@ -356,7 +407,7 @@ impl GoalTracker {
                         rejections.push((o.id, RejectionCause::Verification, reason));
                     }
                 }
-                Status::Rejected { cause, since } => {
+                Status::Rejected { cause, since, .. } => {
                     if seen && !contradicted && clear {
                         since.sight(pose, s, clear);
                     } else if !seen || contradicted {
@@ -393,6 +444,16 @@ impl GoalTracker {
     }
 
     fn reject(&mut self, id: u32, cause: RejectionCause, reason: String) {
+        self.reject_with_path(id, cause, reason, None);
+    }
+
+    fn reject_with_path(
+        &mut self,
+        id: u32,
+        cause: RejectionCause,
+        reason: String,
+        best_path_m: Option<f32>,
+    ) {
         let track = self.tracks.entry(id).or_insert(Track {
             evidence: Evidence::default(),
             status: Status::Open,
@@ -401,6 +462,7 @@ impl GoalTracker {
             track.status = Status::Rejected {
                 cause,
                 since: Evidence::default(),
+                best_path_m,
             };
             if let Some(o) = self.candidates.iter().find(|o| o.id == id) {
                 self.rejected_this_frame.push(GoalRejection {
@@ -492,20 +554,30 @@ impl GoalTracker {
             };
             return Assessment::Verify { summary };
         }
-        let progress_m = reach.progress_m;
-        let w = match *approach {
-            Some(w) if progress_m < w.best_m - APPROACH_PROGRESS_M => Watchdog {
-                best_m: progress_m,
+        let w = approach.unwrap_or(Watchdog {
+            best_m: None,
+            since: 0,
+        });
+        let w = match (reach.progress_m, w.best_m) {
+            (Some(p), Some(best)) if p < best - APPROACH_PROGRESS_M => Watchdog {
+                best_m: Some(p),
                 since: 0,
             },
-            Some(w) => Watchdog {
+            (Some(p), None) => Watchdog {
+                best_m: Some(p),
+                since: 0,
+            },
+            (Some(_), Some(_)) => Watchdog {
                 best_m: w.best_m,
                 since: w.since + 1,
             },
-            None => Watchdog {
-                best_m: progress_m,
-                since: 0,
+            // No way near it is known yet: the agent explores, and only an agent already in
+            // sight of it within the stop distance is waiting on the approach.
+            (None, _) if reach.range == Range::Close => Watchdog {
+                best_m: w.best_m,
+                since: w.since + 1,
             },
+            (None, _) => w,
         };
         *approach = Some(w);
         if reach.range == Range::Close && w.since > CLOSE_PATIENCE_STEPS {
@@ -523,10 +595,11 @@ impl GoalTracker {
             };
         }
         if w.since > APPROACH_PATIENCE_STEPS {
-            self.reject(
+            self.reject_with_path(
                 obj.id,
                 RejectionCause::Unreachable,
                 format!("no progress toward it for {APPROACH_PATIENCE_STEPS} steps"),
+                w.best_m,
             );
             return Assessment::GiveUp;
         }

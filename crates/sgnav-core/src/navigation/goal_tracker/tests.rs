@@ -53,7 +53,7 @@ fn reach(distance_m: f32) -> Reach {
     Reach {
         distance_m,
         range,
-        progress_m: distance_m,
+        progress_m: Some(distance_m),
         within_stop: distance_m <= 0.85,
     }
 }
@@ -376,7 +376,7 @@ fn an_approach_that_shortens_its_path_is_progress_even_as_the_straight_line_grow
         let r = Reach {
             distance_m: 2.0 + k * 0.05,
             range: Range::Far,
-            progress_m: 12.0 - k * 0.1,
+            progress_m: Some(12.0 - k * 0.1),
             within_stop: false,
         };
         outcomes.push(t.assess(&o, r, step));
@@ -393,7 +393,7 @@ fn an_approach_that_shortens_its_path_is_progress_even_as_the_straight_line_grow
         let r = Reach {
             distance_m: 5.0,
             range: Range::Far,
-            progress_m: 6.0,
+            progress_m: Some(6.0),
             within_stop: false,
         };
         outcomes.push(t.assess(&o, r, step));
@@ -419,7 +419,7 @@ fn a_believed_candidate_behind_something_is_stopped_at_when_no_spot_in_sight_is_
         let r = Reach {
             distance_m: 0.7,
             range: Range::Far,
-            progress_m: 3.0,
+            progress_m: Some(3.0),
             within_stop: true,
         };
         outcomes.push((step, s.t.assess(&o, r, s.step)));
@@ -430,4 +430,73 @@ fn a_believed_candidate_behind_something_is_stopped_at_when_no_spot_in_sight_is_
         matches!(&last, Assessment::Stop { reason } if reason.contains("no spot in sight")),
         "{last:?}"
     );
+}
+
+/// A believed bed approached from `step` at `progress_m` (the planner's path), far away.
+fn approach_far(t: &mut GoalTracker, step: u64, progress_m: Option<f32>) -> Assessment {
+    let o = bed(1, Some(step), 0.9);
+    t.candidates = vec![o.clone()];
+    t.note_visibility(step, |_| false);
+    t.observe(step, pose(0.0), &[]);
+    let r = Reach {
+        distance_m: 2.5,
+        range: Range::Far,
+        progress_m,
+        within_stop: false,
+    };
+    t.assess(&o, r, step)
+}
+
+#[test]
+fn steps_with_no_known_path_to_it_do_not_count_against_the_approach() {
+    let mut t = GoalTracker::new(params(Policy::SgnavNoRp), "bed".into());
+    // Seen through a door 2.5 m away, nothing near it mapped as reachable for 60 steps
+    // while the agent explores; then a path of 8 m round the wall appears and shortens.
+    let mut outcomes: Vec<Assessment> = (1..=60).map(|s| approach_far(&mut t, s, None)).collect();
+    outcomes.extend((61..=90).map(|s| approach_far(&mut t, s, Some(8.0 - (s - 60) as f32 * 0.2))));
+    assert!(
+        outcomes.iter().all(|a| *a == Assessment::Approach),
+        "{outcomes:?}"
+    );
+    assert!(t.take_rejections().is_empty());
+    assert!(t.unreachable().is_empty());
+}
+
+#[test]
+fn a_goal_given_up_as_unreachable_is_reopened_by_a_path_shorter_than_any_it_had() {
+    let mut t = GoalTracker::new(params(Policy::Fbe), "bed".into());
+    let patience = u64::from(APPROACH_PATIENCE_STEPS);
+    let outcomes: Vec<Assessment> = (1..=patience + 2)
+        .map(|s| approach_far(&mut t, s, Some(6.0)))
+        .collect();
+    assert_eq!(outcomes.last(), Some(&Assessment::GiveUp));
+    assert_eq!(t.take_rejections()[0].cause, RejectionCause::Unreachable);
+    let given_up = t.unreachable();
+    assert_eq!(given_up.len(), 1);
+    assert_eq!(given_up[0].1, Some(6.0));
+    assert!(t.best([0.0, 0.0]).is_none());
+    // From about as far as it was given up: still given up.
+    assert!(!t.reopen_nearer(1, 6.0 - REOPEN_NEARER_M + 0.1));
+    assert!(t.best([0.0, 0.0]).is_none());
+    // A way nearer than the approach ever got: pursued again, its sightings kept.
+    assert!(t.reopen_nearer(1, 6.0 - REOPEN_NEARER_M - 0.1));
+    assert!(t.unreachable().is_empty());
+    assert_eq!(t.best([0.0, 0.0]).map(|o| o.id), Some(1));
+    assert_eq!(
+        approach_far(&mut t, patience + 3, Some(4.5)),
+        Assessment::Approach
+    );
+}
+
+#[test]
+fn a_goal_rejected_by_verification_is_not_reopened_by_a_path() {
+    let mut s = Script::new(Policy::Fbe);
+    s.frame(true, 0.9, true, 0.0, 3.0);
+    for i in 0..STALE_MISSES {
+        s.frame(false, 0.0, true, 0.25 * i as f32, 3.0);
+    }
+    assert_eq!(s.t.take_rejections()[0].cause, RejectionCause::Verification);
+    assert!(s.t.unreachable().is_empty());
+    assert!(!s.t.reopen_nearer(1, 0.1));
+    assert!(s.t.best([0.0, 0.0]).is_none());
 }

@@ -18,6 +18,10 @@ use crate::navigation::planning::{
 use crate::navigation::policy::Policy;
 use crate::reasoning::Reasoner;
 
+/// An approach drives to a spot within this fraction of the stand-off, so that it arrives
+/// inside the stand-off rather than at its edge.
+const APPROACH_REACH_FRACTION: f32 = 0.9;
+
 /// The room type asked about for space in no typed room: the knowledge has no entry for it,
 /// so its prior is the knowledge's default.
 const UNTYPED_ROOM_TYPE: &str = "room";
@@ -87,9 +91,7 @@ impl Navigator {
     pub(super) fn approach_goal(&mut self, pose: PlanarPose) -> Option<Decision> {
         let obj = self.goals.best(pose.xy_m)?.clone();
         let dist_m = obj.footprint_distance_m(pose.xy_m);
-        let stop_m =
-            (self.p.success_distance_m - STOP_MARGIN_M).max(self.p.success_distance_m * 0.5);
-        let standoff_m = (self.p.success_distance_m * STANDOFF_FRACTION).min(stop_m);
+        let (stop_m, standoff_m) = self.stop_distances_m();
         let grid = self.mapper.grid()?;
         let in_sight = clear_line_to(grid, pose.xy_m, &obj);
         // The route to the stand-off, planned unless the agent stands there already: its
@@ -100,12 +102,14 @@ impl Navigator {
             let source = grid.world_to_cell(pose.xy_m)?;
             let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
             let field = self.fmm.compute(&mask, source, None).ok()?;
-            approach_cell(grid, field, &obj, standoff_m * 0.9).and_then(|spot| {
-                let (ix, iy) = spot.cell;
-                let path =
-                    mapping::plan_path(field, spot.cell, mapping::DEFAULT_WAYPOINT_SPACING_M)?;
-                Some((field.distance_m(ix, iy)?, spot.in_sight, path))
-            })
+            approach_cell(grid, field, &obj, standoff_m * APPROACH_REACH_FRACTION).and_then(
+                |spot| {
+                    let (ix, iy) = spot.cell;
+                    let path =
+                        mapping::plan_path(field, spot.cell, mapping::DEFAULT_WAYPOINT_SPACING_M)?;
+                    Some((field.distance_m(ix, iy)?, spot.in_sight, path))
+                },
+            )
         };
         // Where no reachable spot sees the object (it stands on or behind furniture the map
         // cannot tell from a wall), the straight line is all there is to go by.
@@ -120,7 +124,7 @@ impl Navigator {
         let reach = Reach {
             distance_m: dist_m,
             range,
-            progress_m: route.as_ref().map_or(dist_m, |(d, _, _)| *d),
+            progress_m: route.as_ref().map(|(d, _, _)| *d),
             within_stop: dist_m <= stop_m,
         };
         let assessment = self.goals.assess(&obj, reach, self.step);
@@ -176,6 +180,17 @@ impl Navigator {
         }
     }
 
+    /// `(stop distance, stand-off)`: how near a goal's mapped footprint the agent may stop
+    /// at most, and how near it drives first.
+    fn stop_distances_m(&self) -> (f32, f32) {
+        let stop_m =
+            (self.p.success_distance_m - STOP_MARGIN_M).max(self.p.success_distance_m * 0.5);
+        (
+            stop_m,
+            (self.p.success_distance_m * STANDOFF_FRACTION).min(stop_m),
+        )
+    }
+
     pub(super) fn explore(&mut self, pose: PlanarPose) -> Decision {
         let Some(grid) = self.mapper.grid() else {
             return self.finish("no map".to_string());
@@ -187,6 +202,7 @@ impl Navigator {
         self.frontier_centroids = found.iter().map(|f| f.centroid_m).collect();
         let mask = PlanningMask::new(grid, source, self.p.agent_radius_m);
         let geometry = grid.geometry();
+        let (_, standoff_m) = self.stop_distances_m();
         let field = match self.fmm.compute(&mask, source, None) {
             Ok(f) => f,
             Err(e) => {
@@ -194,6 +210,15 @@ impl Navigator {
                 return self.finish(reason);
             }
         };
+        // A goal given up as unreachable is taken back once the map offers a way to it
+        // shorter than any its approach had found.
+        for (obj, _) in self.goals.unreachable() {
+            let spot = approach_cell(grid, field, &obj, standoff_m * APPROACH_REACH_FRACTION)
+                .filter(|s| s.in_sight);
+            if let Some(path_m) = spot.and_then(|s| field.distance_m(s.cell.0, s.cell.1)) {
+                self.goals.reopen_nearer(obj.id, path_m);
+            }
+        }
         let mut candidates =
             reachable_frontiers(&found, field, self.frontiers.blacklist(), &geometry);
         if matches!(self.p.policy, Policy::Sgnav | Policy::SgnavNoRp) {

@@ -55,7 +55,7 @@ use std::sync::Arc;
 
 /// Version of the snapshot layout and of every type in it; a snapshot of another version is
 /// refused.
-pub const SNAPSHOT_FORMAT_VERSION: u32 = 3;
+pub const SNAPSHOT_FORMAT_VERSION: u32 = 4;
 
 /// Format version (4 bytes) and checksum (8 bytes) before the postcard payload.
 const HEADER_BYTES: usize = 12;
