@@ -192,6 +192,17 @@ fn trace_line(step: u32, agent: Agent, a: &Answer) -> String {
     format!("{line}\n")
 }
 
+/// Writes `dir/sub/name`, an extra of `--save-maps`: one that cannot be written costs only
+/// itself, not the episode or the run, and is reported on stderr.
+fn save_extra(dir: &std::path::Path, sub: &str, name: &str, bytes: &[u8]) {
+    let path = dir.join(sub).join(name);
+    if let Err(e) =
+        std::fs::create_dir_all(dir.join(sub)).and_then(|()| std::fs::write(&path, bytes))
+    {
+        eprintln!("sgnav sim: could not write {}: {e}", path.display());
+    }
+}
+
 /// Scores an outcome against the ground truth.
 pub fn finish(
     env: &HouseEnv,
@@ -354,20 +365,16 @@ pub(crate) async fn run_episode_with(
     {
         // A map that cannot be fetched only costs the picture, not the episode.
         if let Ok(png) = client.map_png(&id).await {
-            let _ = std::fs::create_dir_all(dir.join("service_maps"));
-            let _ = std::fs::write(
-                dir.join("service_maps")
-                    .join(format!("{policy}_{}.png", ep.id)),
-                png,
+            save_extra(
+                dir,
+                "service_maps",
+                &format!("{policy}_{}.png", ep.id),
+                &png,
             );
         }
         if let Some(lines) = &trace {
-            // Like the map: a trace that cannot be written costs only itself.
-            let _ = std::fs::create_dir_all(dir.join("traces"));
-            let _ = std::fs::write(
-                dir.join("traces").join(format!("{policy}_{}.jsonl", ep.id)),
-                lines.concat(),
-            );
+            let name = format!("{policy}_{}.jsonl", ep.id);
+            save_extra(dir, "traces", &name, lines.concat().as_bytes());
         }
     }
     let graph = if want_graph {
